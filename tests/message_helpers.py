@@ -6,6 +6,10 @@ recording or a recovery mean something) and a Truth matches the Measurement of i
 
 from __future__ import annotations
 
+import json
+
+import pytest
+
 from services.contract.messages import (
     TRUTH_CONTROL_FIELDS,
     TRUTH_STATE_FIELDS,
@@ -58,3 +62,21 @@ def truth(seq: int, vehicle: str = "heli1") -> Truth:
         controls=TruthControls(**{name: 0.1 + 0.01 * i for i, name in enumerate(TRUTH_CONTROL_FIELDS)}),
         segment="descent",
     )
+
+
+def assert_same_answer(a: bytes, b: bytes) -> None:
+    """Two observer answers are the same message: the same bytes but for the last digits of a
+    value or a sigma (the one-sample path sums its products in numpy's order, ``observe`` in its
+    own: 1e-12 relative, with a 1e-15 floor for an output near zero, such as a level flight's
+    beta, that is the difference of larger terms)."""
+    if a == b:
+        return
+    one, other = json.loads(a), json.loads(b)
+    for numbers in (one, other):
+        assert isinstance(numbers.get("sigma"), dict), f"not an Estimate: {numbers}"
+    for mine, theirs in ((one, other), (one.pop("sigma"), other.pop("sigma"))):
+        for key, value in list(mine.items()):
+            if isinstance(value, float) and isinstance(theirs.get(key), float):
+                assert value == pytest.approx(theirs.pop(key), rel=1e-12, abs=1e-15), key
+                del mine[key]
+        assert mine == theirs

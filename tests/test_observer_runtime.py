@@ -4,6 +4,7 @@ flagged outside, eq. 6 for alpha_fus, sigmas from the residual covariance, inval
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from test_observer_synthetic import (
 )
 
 from services.observer import runtime
-from services.observer.model import KNOT_M_S, ObserverModel, derive_measurement
+from services.observer.model import DERIVED_MEASUREMENTS, KNOT_M_S, ObserverModel, derive_measurement
 from services.observer.runtime import observe
 
 
@@ -212,3 +213,17 @@ def test_the_flight_path_angle_comes_from_the_vertical_speed_and_the_airspeed() 
     }
     gamma = np.degrees(derive_measurement("flight_path_angle_rad", columns))
     np.testing.assert_allclose(gamma, [-6.0, 30.0, 90.0, -90.0], atol=1e-9)
+
+
+def test_the_flight_path_angle_of_one_sample_in_floats_is_that_of_the_arrays() -> None:
+    """The Python-float branch (the one-sample path) gives the array branch's values, the
+    airspeed floor, the clipping and a NaN included."""
+    vertical = [-3.2, 0.5, 3.0, -2.0, 0.0, math.nan, math.inf]
+    airspeed = [30.87, 0.0, 2.0, 0.5, 40.0, 30.0, 30.0]
+    columns = {"vertical_speed_m_s": np.array(vertical), "airspeed_m_s": np.array(airspeed)}
+    arrays = derive_measurement("flight_path_angle_rad", columns)
+    compute = DERIVED_MEASUREMENTS["flight_path_angle_rad"][1]
+    pairs = zip(vertical, airspeed, strict=True)
+    floats = [compute({"vertical_speed_m_s": v, "airspeed_m_s": a}) for v, a in pairs]
+    assert all(isinstance(value, float) for value in floats)
+    np.testing.assert_allclose(floats, arrays, rtol=1e-15, atol=0)

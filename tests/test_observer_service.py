@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import pytest
 import zenoh
+from message_helpers import assert_same_answer
 from test_observer_synthetic import identified_model, make_truth
 from typer.testing import CliRunner
 
@@ -121,7 +122,7 @@ def test_core_answers_each_measurement_with_the_offline_estimate(model, golden_m
     assert any("extrapolated" in Estimate.model_validate_json(a.payload).flags for a in answers)
 
 
-def test_a_batch_gives_exactly_the_answers_of_single_samples(model, golden_measurements) -> None:
+def test_a_batch_gives_the_answers_of_single_samples(model, golden_measurements) -> None:
     core = ObserverCore(model, "observer")
     items = [
         Received("rotorstate/golden1/measurements", payload(m), 0, 0)
@@ -129,7 +130,9 @@ def test_a_batch_gives_exactly_the_answers_of_single_samples(model, golden_measu
     ]
     batched = [a.payload for a in core.process(items)]
     single = [core.process([item])[0].payload for item in items]
-    assert batched == single
+    assert len(batched) == len(single)
+    for a, b in zip(batched, single, strict=True):
+        assert_same_answer(a, b)
 
 
 def test_a_model_without_beta_publishes_null_beta() -> None:

@@ -1,7 +1,7 @@
 """The one-sample fast path (``observe_one``) gives what the vectorised ``observe`` gives, on every
 kind of model, and leaves every sample it cannot answer to ``observe``; the service's answers
-to small batches (fast path) and large ones (vectorised) are the same bytes (but for the last
-digit of a heteroscedastic sigma)."""
+to small batches (fast path) and large ones (vectorised) are the same messages, their numbers
+equal to rounding (1e-12)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 import pytest
-from message_helpers import measurement
+from message_helpers import assert_same_answer, measurement
 from test_observer_runtime import inputs_at
 from test_observer_synthetic import identified_model, make_truth
 
@@ -132,15 +132,7 @@ def test_the_service_answers_small_and_large_batches_with_the_same_bytes() -> No
     large = _answers(ObserverCore(model, "observer", clock=lambda: 1.0), items)
     assert [k for k, _ in small] == [k for k, _ in large]
     for (_, a), (_, b) in zip(small, large, strict=True):
-        if a == b:
-            continue
-        # The heteroscedastic sigma sums its log-variance terms in another order than numpy's
-        # dot: its last digit may differ (1e-16 relative); everything else is the same bytes.
-        one, many = json.loads(a), json.loads(b)
-        for key, value in one.pop("sigma").items():
-            assert value == pytest.approx(many["sigma"][key], rel=1e-12, abs=0), key
-        many.pop("sigma")
-        assert one == many
+        assert_same_answer(a, b)
     kinds = [key.rsplit("/", 1)[1] for key, _ in small if key is not None]
     assert kinds.count("estimates") == len(items) - 1 and kinds.count("errors") == 1
     flags = {tuple(json.loads(p)["flags"]) for key, p in small if key.endswith("estimates")}

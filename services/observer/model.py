@@ -180,8 +180,12 @@ def _flight_path_angle(columns: Mapping[str, np.ndarray]) -> np.ndarray:
     Flight", 3rd ed., 1996, section 4.2: gamma = theta - alpha in wings-level flight without
     sideslip, which is what makes it informative for the fuselage and tip-path-plane angles of
     attack once the attitude is measured)."""
-    speed = np.maximum(np.asarray(columns["airspeed_m_s"], dtype=np.float64), FLIGHT_PATH_MIN_AIRSPEED_M_S)
-    return np.arcsin(np.clip(np.asarray(columns["vertical_speed_m_s"], dtype=np.float64) / speed, -1.0, 1.0))
+    airspeed, vertical = columns["airspeed_m_s"], columns["vertical_speed_m_s"]
+    if isinstance(airspeed, float) and isinstance(vertical, float):  # one sample (observe_one)
+        ratio = vertical / max(airspeed, FLIGHT_PATH_MIN_AIRSPEED_M_S)
+        return math.asin(min(max(ratio, -1.0), 1.0))  # NaN stays NaN; as np.clip, an infinity clips
+    speed = np.maximum(np.asarray(airspeed, dtype=np.float64), FLIGHT_PATH_MIN_AIRSPEED_M_S)
+    return np.arcsin(np.clip(np.asarray(vertical, dtype=np.float64) / speed, -1.0, 1.0))
 
 
 DERIVED_MEASUREMENTS: dict[str, tuple[tuple[str, ...], Callable[[Mapping[str, np.ndarray]], np.ndarray]]] = {

@@ -4,14 +4,17 @@
 call makes about 60 numpy calls, so a single sample costs about as much as a few hundred. The
 live observer mostly answers samples one at a time (one vehicle at 1 kHz, or each vehicle's
 50 Hz sample on its own), where those calls were most of its latency (docs/benchmarks.md,
-"Observer service"). :func:`observe_one` computes the same formulas with Python floats from the
-same nodal tables (:func:`services.observer.runtime.nodal_tables`, per node once per model): the
-outputs in the same order as ``observe`` sums them for a few samples (bit for bit). The two
-quadratic forms (envelope distance, sigma model: for the data-bus default, 17 x 17 and 4 x 17
-products, most of the work) are one numpy matrix-vector product with node ``k``'s rows and the
-steps to node ``k + 1`` (``runtime.interval_tables``) as one block matrix, blended afterwards
-as ``observe`` does for many samples; so the envelope distance and the sigmas agree with
-``observe`` to rounding (tested at 1e-12 on every kind of model).
+"Observer service"). :func:`observe_one` computes the same formulas from the same tables
+(:func:`services.observer.runtime.interval_tables`, per node interval once per model) with
+Python floats for the short element-wise steps (a numpy call costs about 1 us, as much as 20
+float operations) and one numpy matrix-vector product for the rest: the interval's block matrix
+(:func:`_block`: the envelope precision, the log-variance weights of a heteroscedastic sigma
+and T, q, each node ``k``'s rows followed by the steps to node ``k + 1``) times
+``[z, clip(z)^2, x, 1]``, blended afterwards as ``observe`` blends many samples
+(``runtime._grouped_block``). The scheduling, the interpolated means and scales and so the
+standardised regressors are those of ``observe`` bit for bit; the products are summed in
+numpy's order, so the outputs, sigmas and envelope distance agree with ``observe`` to rounding
+(tested at 1e-12 on every kind of model).
 
 It answers only the ordinary case: a sample with an invalid input (non-finite, negative
 airspeed, non-positive density or weight) or with any non-finite result gives ``None``, and the
@@ -22,10 +25,11 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Mapping
+import operator
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from operator import mul
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -36,10 +40,7 @@ from services.observer.runtime import (
     NODE_EDGE_TOLERANCE,
     POSITIVE_INPUTS,
     IntervalTables,
-    TableRows,
     interval_tables,
-    nodal_tables,
-    table_rows,
 )
 
 __all__ = ["OneEstimate", "observe_one"]
@@ -64,20 +65,17 @@ class OneEstimate(NamedTuple):
 
 @dataclass(frozen=True)
 class _Plan:
-    """A model's coefficients per node, and the row offsets (see ``nodal_tables``)."""
+    """A model's tables for one sample at a time (see ``runtime.nodal_tables`` and
+    ``runtime.interval_tables``)."""
 
-    nodes: list[np.ndarray]  # K x (n_kept,): each node's coefficients (runtime.nodal_tables' rows
-    steps: list[np.ndarray]  # up to the envelope precision, the limit, the sigma scales when
-    # heteroscedastic, mu's RMS error); the steps to the next node
-    forms: list[np.ndarray]  # per interval: P_k; S_k (and, heteroscedastic, the sigma weights) as
-    # one block matrix of the vector [z, clip(z)^2] (runtime.interval_tables)
-    sigma_offsets: list[list[float]]  # per interval: log-variance offsets of node k, then steps
+    intervals: list[_Interval]  # per node interval (one for a one-node model)
     node_mu: list[float]
-    inputs: tuple[str, ...]
-    positive: tuple[int, ...]  # indices in ``inputs`` of POSITIVE_INPUTS the model reads
-    airspeed: int  # index of airspeed_m_s in ``inputs``
-    a1s: int  # index of a1s_rad in ``inputs`` (paper eq. 6; -1 when alpha_fus is regressed)
-    regressor_inputs: tuple[int, ...]  # per regressor, its index in ``inputs`` (0 for a derived one)
+    read_inputs: Callable[[Mapping[str, float]], tuple[float | None, ...]]  # the model's inputs
+    read_positive: Callable[[list[float]], tuple[float, ...]]  # of the inputs, those that must be > 0
+    airspeed: int  # index of airspeed_m_s in the inputs
+    a1s: int  # index of a1s_rad in the inputs (paper eq. 6; -1 when alpha_fus is regressed)
+    read_regressors: Callable[[list[float]], tuple[float, ...]]  # of the inputs, the regressors (a
+    # derived one's place holds the first input until it is computed)
     derived: tuple[tuple[int, str], ...]  # (regressor index, name) of the derived regressors
     outputs: tuple[str, ...]
     ordered: tuple[str, ...]
@@ -87,19 +85,54 @@ class _Plan:
     tip_speed_m_s: float
     shaft_tilt_fwd_rad: float
     flags: dict[tuple[bool, bool], tuple[str, ...]]
-    rows: TableRows
+    n_meas: int
 
 
-def _form(tables: IntervalTables, hetero: bool) -> np.ndarray:
-    """The interval's quadratic forms as one matrix: rows P_k, S_k (the envelope precision and its
-    step) on z; with a heteroscedastic sigma, then the log-variance weights and steps on z^2."""
-    if not hetero:
-        return tables.precision.copy()
-    n_meas, n_sigma = tables.precision.shape[1], tables.sigma_weights.shape[0]
-    form = np.zeros((2 * n_meas + n_sigma, 2 * n_meas))
-    form[: 2 * n_meas, :n_meas] = tables.precision
-    form[2 * n_meas :, n_meas:] = tables.sigma_weights
-    return form
+class _Interval(NamedTuple):
+    """One node interval's tables for one sample: node ``k``'s values and the steps to node
+    ``k + 1`` (``runtime.interval_tables``), as Python floats to interpolate, and its block."""
+
+    standardise: tuple[list[float], list[float], list[float], list[float]]  # mean, step, scale, step
+    tail: list[float]  # residual variances (or, heteroscedastic, sigma scales), envelope limit, mu RMS
+    tail_step: list[float]
+    block: np.ndarray  # _block
+
+
+def _interval(tables: IntervalTables, hetero: bool) -> _Interval:
+    """The :class:`_Interval` of ``tables``."""
+    per_output = tables.sigma_scale if hetero else tables.variance
+    tail = [*per_output[0][:, 0].tolist(), tables.limit[0], tables.mu_rms[0]]
+    tail_step = [*per_output[1][:, 0].tolist(), tables.limit[1], tables.mu_rms[1]]
+    columns = (*tables.mean, *tables.scale)  # (n_meas, 1) each
+    mean, mean_step, scale, scale_step = (column[:, 0].tolist() for column in columns)
+    return _Interval((mean, mean_step, scale, scale_step), tail, tail_step, _block(tables, hetero))
+
+
+def _block(tables: IntervalTables, hetero: bool) -> np.ndarray:
+    """The interval's linear algebra as one matrix on the vector ``[z, clip(z)^2, x, 1]``
+    (``clip(z)^2`` only with a heteroscedastic sigma), node ``k``'s rows each followed by the
+    steps to node ``k + 1``: P_k z and S_k z (the envelope precision and its step); the
+    log-variance sums with their offsets (heteroscedastic only); T_k x + q_k and its step.
+    Shape (2 n_meas [+ 2 n_out] + 2 n_out, [2 n_meas | n_meas] + n_meas + 1)."""
+    n_meas, n_out2 = tables.precision.shape[1], tables.linear.shape[0]
+    n_z = 2 * n_meas if hetero else n_meas  # the columns of z (and clip(z)^2)
+    block = np.zeros((2 * n_meas + (n_out2 if hetero else 0) + n_out2, n_z + n_meas + 1))
+    block[: 2 * n_meas, :n_meas] = tables.precision
+    if hetero:
+        block[2 * n_meas : 2 * n_meas + n_out2, n_meas:n_z] = tables.sigma_weights
+        block[2 * n_meas : 2 * n_meas + n_out2, -1] = tables.sigma_offset[:, 0]
+    block[-n_out2:, n_z:-1] = tables.linear
+    block[-n_out2:, -1] = tables.offset[:, 0]
+    return block
+
+
+def _getter(keys: Sequence[Any]) -> Callable[[Any], tuple[Any, ...]]:
+    """``items -> tuple(items[k] for k in keys)``, as one C call (an itemgetter of one key gives
+    the item alone, so it is wrapped)."""
+    if len(keys) == 1:
+        one = operator.itemgetter(keys[0])
+        return lambda items: (one(items),)
+    return operator.itemgetter(*keys)
 
 
 def _plan(model: ObserverModel) -> _Plan:
@@ -107,15 +140,10 @@ def _plan(model: ObserverModel) -> _Plan:
     cached = model.__dict__.get("_single_plan")
     if cached is not None:
         return cached
-    nodal, steps = nodal_tables(model)
     hetero = model.sigma_model == "heteroscedastic"
-    offsets = table_rows(model)
-    # Interpolated per sample in Python: the rows before the envelope precision (T, q, variances,
-    # means, scales), the limit, the sigma scales (heteroscedastic only) and mu's RMS, in that order.
-    sigma_scales = range(offsets.sigma_scale, offsets.sigma_scale + offsets.n_out) if hetero else ()
-    kept = [*range(offsets.precision), offsets.limit, *sigma_scales, nodal.shape[0] - 1]
-    nodal, steps = nodal[kept], steps[kept]
     inputs = tuple(model.required_inputs)
+    airspeed = inputs.index("airspeed_m_s")
+    positive = [inputs.index(name) for name in POSITIVE_INPUTS if name in inputs]
     outputs = tuple(model.outputs)
     values = {*outputs, "mu"} | (set() if model.regresses_alpha_fus else {"alpha_fus_rad"})
     flags: dict[tuple[bool, bool], tuple[str, ...]] = {}
@@ -126,16 +154,13 @@ def _plan(model: ObserverModel) -> _Plan:
                 name for name, flag in zip(ESTIMATE_FLAGS, on, strict=True) if flag
             )
     plan = _Plan(
-        nodes=list(nodal.T.copy()),
-        steps=list(steps.T.copy()),
-        forms=[_form(tables, hetero) for tables in interval_tables(model)],
-        sigma_offsets=[tables.sigma_offset[:, 0].tolist() for tables in interval_tables(model)],
+        intervals=[_interval(tables, hetero) for tables in interval_tables(model)],
         node_mu=[float(mu) for mu in model.node_mu],
-        inputs=inputs,
-        positive=tuple(inputs.index(name) for name in POSITIVE_INPUTS if name in inputs),
-        airspeed=inputs.index("airspeed_m_s"),
+        read_inputs=_getter(inputs),
+        read_positive=_getter(positive or [airspeed]),
+        airspeed=airspeed,
         a1s=inputs.index("a1s_rad") if "a1s_rad" in inputs else -1,
-        regressor_inputs=tuple(inputs.index(name) if name in inputs else 0 for name in model.measurements),
+        read_regressors=_getter([inputs.index(name) if name in inputs else 0 for name in model.measurements]),
         derived=tuple((j, name) for j, name in enumerate(model.measurements) if name in DERIVED_MEASUREMENTS),
         outputs=outputs,
         ordered=tuple(name for name in ESTIMATE_VALUE_NAMES if name in values),
@@ -145,7 +170,7 @@ def _plan(model: ObserverModel) -> _Plan:
         tip_speed_m_s=float(model.tip_speed_m_s),
         shaft_tilt_fwd_rad=float(model.shaft_tilt_fwd_rad),
         flags=flags,
-        rows=offsets,
+        n_meas=len(model.measurements),
     )
     object.__setattr__(model, "_single_plan", plan)
     return plan
@@ -166,15 +191,15 @@ def observe_one(model: ObserverModel, sample: Mapping[str, float]) -> OneEstimat
         KeyError: A required input is missing.
     """
     plan = _plan(model)
-    raw = [sample[name] for name in plan.inputs]
+    raw = plan.read_inputs(sample)
     if None in raw:  # an optional field left out
         return None
     numbers = list(map(float, raw))
     if not math.isfinite(sum(numbers)):  # a NaN or infinity among them (or a sum that overflows)
         return None
-    if any(numbers[i] <= 0 for i in plan.positive) or numbers[plan.airspeed] < 0:
+    if min(plan.read_positive(numbers)) <= 0 or numbers[plan.airspeed] < 0:
         return None
-    x = [numbers[i] for i in plan.regressor_inputs]
+    x = list(plan.read_regressors(numbers))
     for j, derived in plan.derived:
         x[j] = float(DERIVED_MEASUREMENTS[derived][1](sample))
         if not math.isfinite(x[j]):
@@ -193,51 +218,48 @@ def observe_one(model: ObserverModel, sample: Mapping[str, float]) -> OneEstimat
         clamped = min(max(mu_hat, mu[0]), mu[-1])
         lo = min(max(bisect.bisect_right(mu, clamped) - 1, 0), len(mu) - 2)
         w = (clamped - mu[lo]) / (mu[lo + 1] - mu[lo])
-    coef = (plan.nodes[lo] + w * plan.steps[lo]).tolist()  # the values of c + w * d in floats
-    n_meas, n_lin, row_mean, row_scale, row_limit = (
-        plan.rows.n_meas,
-        plan.rows.n_lin,
-        plan.rows.mean,
-        plan.rows.scale,
-        plan.rows.precision,  # the limit follows the scales among the kept rows
-    )
+    interval = plan.intervals[lo]
+    n_out, n_meas = len(plan.outputs), plan.n_meas
 
-    means, scales = coef[row_mean:row_scale], coef[row_scale:row_limit]
-    z = [(xj - m) / s for xj, m, s in zip(x, means, scales, strict=True)]
+    # Python floats for the element-wise steps (a numpy call costs about 1 us, as much as 20
+    # float operations; the interpolation c + w d and the standardisation in observe's order, so
+    # the same bits), one numpy product with the interval's block (its node's rows and the steps,
+    # blended afterwards as observe blends many samples).
+    tail = [c + w * d for c, d in zip(interval.tail, interval.tail_step, strict=True)]
+    z = [
+        (xj - (m + w * dm)) / (s + w * ds) for xj, m, dm, s, ds in zip(x, *interval.standardise, strict=True)
+    ]
+    block = interval.block
     if plan.hetero:
-        zc = [min(max(zj, -SIGMA_Z_CAP), SIGMA_Z_CAP) for zj in z]
-        products = (plan.forms[lo] @ np.array(z + list(map(mul, zc, zc)))).tolist()
+        cap, cap2 = SIGMA_Z_CAP, SIGMA_Z_CAP * SIGMA_Z_CAP
+        zc2 = [zj * zj if -cap < zj < cap else cap2 for zj in z]  # clip(z, -cap, cap)^2
+        p = (block @ np.array(z + zc2 + x + [1.0])).tolist()
     else:
-        products = (plan.forms[lo] @ np.array(z)).tolist()
-    # P_k z, S_k z (and the log-variance sums of node k, then of the steps)
-    d2 = sum(map(mul, z, products[:n_meas])) + w * sum(map(mul, z, products[n_meas : 2 * n_meas]))
+        p = (block @ np.array(z + x + [1.0])).tolist()
+    # d2 = z (P_k + w S_k) z: the envelope distance
+    d2 = sum(map(mul, z, p[:n_meas])) + w * sum(map(mul, z, p[n_meas : 2 * n_meas]))
     if not math.isfinite(d2):
         return None
     values: dict[str, float] = {}
     sigmas: dict[str, float] = {}
-    n_out = len(plan.outputs)
-    log_var = products[2 * n_meas :]
-    offsets = plan.sigma_offsets[lo]
+    lin, log_var = len(p) - 2 * n_out, 2 * n_meas  # where T x + q and the log-variances start in p
     for o, name in enumerate(plan.outputs):
-        row = o * (n_meas + 1)
-        acc = sum(map(mul, coef[row : row + n_meas], x), coef[row + n_meas])  # q + T x, in observe's order
+        values[name] = p[lin + o] + w * p[lin + n_out + o]
         if plan.hetero:
-            scale = coef[row_limit + 1 + o]
-            node_k, step = log_var[o] + offsets[o], log_var[n_out + o] + offsets[n_out + o]
-            var = scale * scale * math.exp(node_k + w * step)
+            s = tail[o]
+            var = s * s * math.exp(p[log_var + o] + w * p[log_var + n_out + o])
         else:
-            var = coef[n_lin + o]
-        values[name] = acc
+            var = tail[o]
         sigmas[name] = math.sqrt(max(var, 0.0))
     if not plan.regresses_alpha_fus:
         values["alpha_fus_rad"] = values["alpha_tpp_rad"] + plan.shaft_tilt_fwd_rad - numbers[plan.a1s]
         sigmas["alpha_fus_rad"] = sigmas["alpha_tpp_rad"]
     values["mu"] = mu_hat
-    sigmas["mu"] = coef[-1]
+    sigmas["mu"] = tail[-1]
     ordered = plan.ordered
     out_values = {name: values[name] for name in ordered}
     out_sigma = {name: sigmas[name] for name in ordered}
     # Sigmas are square roots or an RMS (never negative): a NaN or infinity anywhere shows in the sum.
     if not math.isfinite(sum(out_values.values()) + sum(out_sigma.values())):
         return None
-    return OneEstimate(out_values, out_sigma, plan.flags[extrapolated, d2 > coef[row_limit]])
+    return OneEstimate(out_values, out_sigma, plan.flags[extrapolated, d2 > tail[-2]])

@@ -56,7 +56,7 @@ services:
              "--zenoh-config", "/run/secrets/viewer.json5", "--connect", "tls/router:7447"]
 
   recorder:
-    command: ["recorder", "--dir", "/data", "--max-seconds", "3600",
+    command: ["recorder", "--dir", "/data", "--max-seconds", "600",
               "--zenoh-config", "/run/secrets/recorder.json5", "--connect", "tls/router:7447"]
     secrets:
       - source: recorder

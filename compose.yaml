@@ -76,7 +76,7 @@ services:
 
   recorder:
     <<: *service
-    command: ["recorder", "--dir", "/data", "--max-seconds", "3600",
+    command: ["recorder", "--dir", "/data", "--max-seconds", "600",
               "--zenoh-config", "/etc/rotorstate/zenoh-client.json5"]
     volumes:
       - recordings:/data

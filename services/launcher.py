@@ -60,6 +60,11 @@ MAX_OBSERVERS = 8
 """Most observer processes ``up`` starts."""
 MAX_SIM_PROCESSES = 8
 """Most sim processes ``up`` starts."""
+RECORD_FILE_S = 600.0
+"""Length of each of the recorder's files under ``up`` [s] (``--record-file-s``): a file is
+finished, indexed and closed every 10 minutes, which also bounds the recorder's memory (an MCAP
+writer keeps each chunk's index, one a second, until the file's summary is written:
+docs/benchmarks.md, "Soak")."""
 
 
 class LaunchError(RuntimeError):
@@ -72,6 +77,7 @@ class UpSettings:
 
     vehicles: int = 1
     record_dir: Path | None = Path("flights/recordings")
+    record_file_s: float | None = RECORD_FILE_S
     speedup: float = 1.0
     dashboard: bool = True
     host: str = "127.0.0.1"
@@ -164,7 +170,8 @@ def plan(s: UpSettings) -> list[Planned]:
     """The service processes in start order; the sims come last."""
     out: list[Planned] = []
     if s.record_dir is not None:
-        out.append(Planned("recorder", ["recorder", "--dir", str(s.record_dir)], "recorder"))
+        rotation = [] if s.record_file_s is None else ["--max-seconds", repr(s.record_file_s)]
+        out.append(Planned("recorder", ["recorder", "--dir", str(s.record_dir), *rotation], "recorder"))
     for i, name in enumerate(instance_names("observer", s.observers)):
         args = ["observer", "--name", name, "--shard", f"{i}/{s.observers}"]
         if s.model is not None:

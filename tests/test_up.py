@@ -10,7 +10,9 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
+from typer.testing import CliRunner
 
+from services.cli import app
 from services.contract.messages import Status
 from services.launcher import UpSettings, child_transport_args, plan, split_fleet
 from services.transport.config import TransportSettings, free_tcp_port, loopback_endpoint
@@ -68,6 +70,21 @@ def test_a_mixed_fleet_gives_each_sim_process_the_airframes_of_its_vehicles() ->
     assert airframes == [["prouty_example", "sim2=uh60a"], ["prouty_example", "sim3=uh60a"]]
     observers = [item.args for item in plan(settings) if item.role == "observer"]
     assert all("--model" not in args for args in observers)  # each airframe's model, chosen live
+
+
+def test_the_recorder_starts_a_new_file_every_ten_minutes_unless_told_otherwise() -> None:
+    """``up`` rotates the recording (which bounds the recorder's memory, docs/benchmarks.md "Soak");
+    ``--record-file-s 0`` keeps one file per run; a bad value is a one-line error."""
+
+    def recorder_args(settings: UpSettings) -> list[str]:
+        (recorder,) = [item.args for item in plan(settings) if item.role == "recorder"]
+        return recorder
+
+    assert recorder_args(UpSettings())[-2:] == ["--max-seconds", "600.0"]
+    assert "--max-seconds" not in recorder_args(UpSettings(record_file_s=None))
+    for bad in ("-1", "nan", "inf"):
+        result = CliRunner().invoke(app, ["up", "--record-file-s", bad])
+        assert result.exit_code == 2 and "--record-file-s must be" in result.output, result.output
 
 
 @pytest.mark.slow

@@ -15,7 +15,7 @@ from services.commands.secure import secure_system
 from services.commands.sensor_options import SensorsOption
 from services.commands.zenoh_options import transport_from_options
 from services.foxglove_bridge import DEFAULT_PORT as FOXGLOVE_PORT
-from services.launcher import MAX_OBSERVERS, MAX_SIM_PROCESSES, UpSettings, run_up
+from services.launcher import MAX_OBSERVERS, MAX_SIM_PROCESSES, RECORD_FILE_S, UpSettings, run_up
 from services.sim.sensors import DEFAULT_PROFILE
 from services.transport.config import TransportConfigError
 from services.transport.options import (
@@ -34,6 +34,10 @@ def up_command(
         "flights/recordings"
     ),
     no_recorder: Annotated[bool, typer.Option("--no-recorder", help="Do not record.")] = False,
+    record_file_s: Annotated[
+        float,
+        typer.Option(help="Start a new recording file every this many seconds \\[s]; 0: one file per run."),
+    ] = RECORD_FILE_S,
     speedup: Annotated[float, typer.Option(help="Simulated seconds per wall-clock second.")] = 1.0,
     no_dashboard: Annotated[bool, typer.Option("--no-dashboard", help="Do not start the dashboard.")] = False,
     host: Annotated[
@@ -104,6 +108,8 @@ def up_command(
         user_error("--model (one model for every vehicle) and --models-dir exclude each other")
     if duration_s is not None and not duration_s > 0:
         user_error("--duration-s must be positive")
+    if not (math.isfinite(record_file_s) and record_file_s >= 0):
+        user_error(f"--record-file-s must be a finite number >= 0 (0: one file per run), got {record_file_s}")
     default_airframe, vehicle_airframes = fleet_airframes(
         airframe, [f"sim{i}" for i in range(1, vehicles + 1)], sensors
     )
@@ -123,6 +129,7 @@ def up_command(
     settings = UpSettings(
         vehicles=vehicles,
         record_dir=None if no_recorder else record_dir,
+        record_file_s=record_file_s or None,
         speedup=speedup,
         dashboard=not no_dashboard,
         host=host,

@@ -1,7 +1,8 @@
 """Observer service speed on loopback: latency measurement -> estimate and throughput, against a bare echo.
 
-Run: ``.venv/bin/python benchmarks/bench_observer.py [--model MODEL.json] [--duration-s 10]``
-(prints one JSON object; the figures are recorded in docs/benchmarks.md, "Observer service").
+Run: ``.venv/bin/python benchmarks/bench_observer.py [--model MODEL.json] [--duration-s 10]
+[--rounds N] [--only 1x1kHz] [--baseline CHECKOUT]`` (prints one JSON object; the figures are
+recorded in docs/benchmarks.md, "Observer service").
 
 The driver (this process) opens a Zenoh session listening on a free loopback port and
 publishes Measurement payloads (pre-encoded, congestion control BLOCK) on
@@ -22,6 +23,13 @@ messages / (last answer - first send), with the number answered (lost = sent - a
 observer's own Status heartbeat, read after each scenario, gives its in-process latency
 (worker dequeue to publish, over its last 2048 samples) and its counters. The machine's load
 average is recorded: other work on the machine shows up directly in these numbers.
+
+On a shared machine one run's overhead moves by tens of microseconds with the machine's state,
+so ``--rounds N`` runs the targets N times, interleaved, and reports each round's overhead
+(target p50 minus the same round's echo p50) and their median; ``--baseline CHECKOUT`` adds the
+observer of another rotorstate checkout (a ``git worktree`` of an older commit, run with this
+interpreter and the same model) to every round, so a change is measured against its parent
+under the same conditions.
 """
 
 from __future__ import annotations
@@ -239,6 +247,8 @@ def measure(
     driver.paced(10, 50.0, 1.0, seq0=0)  # warm-up: publishers declared on both sides
     out: dict[str, Any] = {}
     for i, (label, vehicles, rate) in enumerate(SCENARIOS):
+        if getattr(args, "only", None) and label not in args.only:
+            continue
         out[label] = driver.paced(vehicles, rate, args.duration_s, seq0=(i + 1) * 10_000_000)
         if observer:
             out[label]["in_process_latency_us"] = driver.in_process_latency()
@@ -250,11 +260,39 @@ def measure(
     return out
 
 
+def baseline_command(checkout: Path, args: list[str]) -> list[str]:
+    """``rotorstate ARGS`` from the code of another checkout, with this interpreter."""
+    code = f"import sys; sys.path.insert(0, {str(checkout)!r}); from services.cli import main; main()"
+    return [sys.executable, "-c", code, *args]
+
+
+def overheads(rounds: list[dict[str, Any]], target: str) -> dict[str, Any]:
+    """Per scenario: ``target`` p50 minus the same round's echo p50 [us], each round and the median."""
+    out: dict[str, Any] = {}
+    for label, _, _ in SCENARIOS:
+        each = [
+            round(r[target][label]["p50_us"] - r["echo"][label]["p50_us"], 1)
+            for r in rounds
+            if label in r[target]
+            and r[target][label]["p50_us"] is not None
+            and r["echo"][label]["p50_us"] is not None
+        ]
+        if each:
+            out[label] = {"median": round(float(np.median(each)), 1), "rounds": each}
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Observer service latency and throughput on loopback.")
     parser.add_argument("--model", type=Path, default=None, help="model file (default: shipped, else golden)")
     parser.add_argument("--duration-s", type=float, default=10.0, help="length of each paced scenario [s]")
     parser.add_argument("--burst", type=int, default=50_000, help="messages of the throughput burst")
+    parser.add_argument("--rounds", type=int, default=1, help="interleaved rounds of the targets (medians)")
+    labels = [label for label, _, _ in SCENARIOS]
+    parser.add_argument("--only", action="append", choices=labels, help="paced scenario(s) to run")
+    parser.add_argument(
+        "--baseline", type=Path, default=None, help="also the observer of this checkout, in every round"
+    )
     parser.add_argument("--serve-echo", metavar="ENDPOINT", help=argparse.SUPPRESS)
     parser.add_argument("--echo-mode", default="peer", help=argparse.SUPPRESS)
     parser.add_argument("--echo-config", type=Path, default=None, help=argparse.SUPPRESS)
@@ -272,23 +310,41 @@ def main(argv: list[str] | None = None) -> None:
         "model": model.name,
         "duration_s": args.duration_s,
     }
+    if args.rounds < 1:
+        parser.error("--rounds must be >= 1")
+    if args.baseline is not None and not (args.baseline / "services" / "cli.py").is_file():
+        parser.error(f"--baseline {args.baseline}: not a rotorstate checkout")
+    observer_args = ["--log-level", "WARNING", "observer", "--model", str(model), "--connect", endpoint]
+    targets = {
+        "echo": [sys.executable, str(Path(__file__).resolve()), "--serve-echo", endpoint],
+        "observer": cli_command(observer_args),
+    }
+    if args.baseline is not None:
+        targets["baseline"] = baseline_command(args.baseline.resolve(), observer_args)
+        result["baseline"] = str(args.baseline)
+    rounds: list[dict[str, Any]] = []
     with open_session(session_config("peer", listen=[endpoint]), handle_signals=False) as live:
         driver = Driver(live.session)
-        echo = [sys.executable, str(Path(__file__).resolve()), "--serve-echo", endpoint]
-        result["echo"] = run_target(driver, args, echo, observer=False)
-        observer = cli_command(
-            ["--log-level", "WARNING", "observer", "--model", str(model), "--connect", endpoint]
-        )
-        result["observer"] = run_target(driver, args, observer, observer=True)
+        for _ in range(args.rounds):
+            rounds.append({name: run_target(driver, args, c, name != "echo") for name, c in targets.items()})
     result["machine"]["load_average_after"] = load_average()
-    overhead = {}
-    for label, _, _ in SCENARIOS:
-        e, o = result["echo"][label], result["observer"][label]
-        if e["p50_us"] is not None and o["p50_us"] is not None:
-            overhead[label] = round(o["p50_us"] - e["p50_us"], 1)
-    result["observer_p50_overhead_us"] = overhead
-    e_tp, o_tp = result["echo"]["burst"]["msgs_per_s"], result["observer"]["burst"]["msgs_per_s"]
-    result["observer_throughput_vs_echo"] = round(o_tp / e_tp, 3) if e_tp and o_tp else None
+    if args.rounds == 1:
+        result.update(rounds[0])
+    else:
+        result["rounds"] = rounds
+    for target in targets:
+        if target == "echo":
+            continue
+        each = overheads(rounds, target)
+        result[f"{target}_p50_overhead_us"] = {label: v["median"] for label, v in each.items()}
+        if args.rounds > 1:
+            result[f"{target}_p50_overhead_us_per_round"] = {label: v["rounds"] for label, v in each.items()}
+        ratios = [
+            r[target]["burst"]["msgs_per_s"] / r["echo"]["burst"]["msgs_per_s"]
+            for r in rounds
+            if r[target]["burst"]["msgs_per_s"] and r["echo"]["burst"]["msgs_per_s"]
+        ]
+        result[f"{target}_throughput_vs_echo"] = round(float(np.median(ratios)), 3) if ratios else None
     print(json.dumps(result, indent=1))
 
 

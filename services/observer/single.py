@@ -63,10 +63,20 @@ class OneEstimate(NamedTuple):
     flags: tuple[str, ...]
 
 
+class _Interval(NamedTuple):
+    """One node interval's tables for one sample: node ``k``'s values and the steps to node
+    ``k + 1`` (``runtime.interval_tables``), as Python floats to interpolate, and its block."""
+
+    standardise: tuple[list[float], list[float], list[float], list[float]]  # mean, step, scale, step
+    tail: list[float]  # residual variances (or, heteroscedastic, sigma scales), envelope limit, mu RMS
+    tail_step: list[float]
+    block: np.ndarray  # _block
+
+
 @dataclass(frozen=True)
 class _Plan:
-    """A model's tables for one sample at a time (see ``runtime.nodal_tables`` and
-    ``runtime.interval_tables``)."""
+    """A model's tables for one sample at a time (from ``runtime.interval_tables``), and how to
+    read a sample's inputs."""
 
     intervals: list[_Interval]  # per node interval (one for a one-node model)
     node_mu: list[float]
@@ -86,16 +96,6 @@ class _Plan:
     shaft_tilt_fwd_rad: float
     flags: dict[tuple[bool, bool], tuple[str, ...]]
     n_meas: int
-
-
-class _Interval(NamedTuple):
-    """One node interval's tables for one sample: node ``k``'s values and the steps to node
-    ``k + 1`` (``runtime.interval_tables``), as Python floats to interpolate, and its block."""
-
-    standardise: tuple[list[float], list[float], list[float], list[float]]  # mean, step, scale, step
-    tail: list[float]  # residual variances (or, heteroscedastic, sigma scales), envelope limit, mu RMS
-    tail_step: list[float]
-    block: np.ndarray  # _block
 
 
 def _interval(tables: IntervalTables, hetero: bool) -> _Interval:

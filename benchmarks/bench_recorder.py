@@ -1,8 +1,9 @@
 """Recorder speed: the MCAP writer in process, and ``rotorstate recorder`` end to end on loopback
 against a bare Zenoh subscriber.
 
-Run: ``.venv/bin/python benchmarks/bench_recorder.py [--n 200000] [--kinds measurements truth]``
-(prints one JSON object; the figures are recorded in docs/benchmarks.md, "Recorder").
+Run: ``.venv/bin/python benchmarks/bench_recorder.py [--n 200000] [--kinds measurements truth]
+[--memory-only]`` (prints one JSON object; the figures are recorded in docs/benchmarks.md,
+"Recorder" and "Soak").
 
 Payloads are pre-encoded Measurement (about 300 B) and Truth (about 1.2 kB) JSON texts in the
 canonical wire form, values with 10 significant digits (what a live stream looks like: every message
@@ -31,6 +32,8 @@ different, so zstd sees realistic data), spread over 10 vehicles.
    Status heartbeat reporting every message written (heartbeats come once a second, so up to
    1 s late); ``backlog_max_seen`` the largest queue the heartbeats showed; ``cpu_s`` the
    target's user + system CPU time from the burst's start to the end of the wait.
+3. **Summary memory** (first, and alone with ``--memory-only``): what the writer holds until a
+   file is finished, one file against 10-minute files (:func:`bench_index_memory`).
 
 The publisher and the target share the machine: on 2 cores the publisher takes about one.
 The machine's load average is recorded: other work on the machine shows up in these numbers.
@@ -48,6 +51,7 @@ import sys
 import tempfile
 import threading
 import time
+import tracemalloc
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -469,6 +473,43 @@ def _write_rate(files: list[Path], log_times: list[int], growth: list[tuple[int,
     return {"write_msgs_per_s": None, "chunks": len(chunks)}
 
 
+def bench_index_memory(seconds: int, file_s: float | None, vehicles: int = 8) -> dict[str, Any]:
+    """Memory the writer holds for a file's summary: ``seconds`` of one chunk a second with every
+    channel of ``vehicles`` vehicles (6 topics each, one message per channel and chunk; a fake
+    clock), traced by ``tracemalloc`` from the end of the second minute, with files of
+    ``file_s`` seconds (None: one file). The MCAP writer keeps each chunk's index (its
+    message-index offset per channel) until the file is finished."""
+    topics = ("measurements", "estimates", "truth", "noise", "status", "errors")
+    keys = [f"rotorstate/sim{v}/{topic}" for v in range(1, vehicles + 1) for topic in topics]
+    payload = b'{"x": 1.0}' * 80
+    now = [0.0]
+    with tempfile.TemporaryDirectory() as tmp:
+        writer = RecordingWriter(tmp, clock=lambda: now[0], max_seconds=file_s, fsync_s=None)
+        tracemalloc.start()
+        try:
+            base = 0
+            for second in range(seconds):
+                for key in keys:
+                    writer.write(key, payload, "application/json", int(now[0] * 1e9))
+                now[0] += 1.0
+                writer.tick()
+                if second == 119:
+                    base = tracemalloc.get_traced_memory()[0]
+            grown = tracemalloc.get_traced_memory()[0] - base
+        finally:
+            tracemalloc.stop()
+            writer.close()
+        files = len(writer.files)
+    return {
+        "seconds": seconds,
+        "file_s": file_s,
+        "files": files,
+        "channels": len(keys),
+        "traced_growth_mb": round(grown / 1e6, 2),
+        "per_chunk_kb": round(grown / (seconds - 120) / 1e3, 2),
+    }
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Recorder throughput: writer in process and end to end.")
     parser.add_argument("--n", type=int, default=200_000, help="messages of each end-to-end burst")
@@ -476,8 +517,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--kinds", nargs="+", default=["measurements", "truth"], choices=["measurements", "truth"]
     )
+    parser.add_argument("--memory-s", type=int, default=1800, help="seconds of the summary-memory run")
+    parser.add_argument("--memory-only", action="store_true", help="only the summary-memory run")
     parser.add_argument("--serve-count", nargs=2, metavar=("ENDPOINT", "KEY"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.memory_s <= 120:
+        parser.error("--memory-s must be > 120 (the first two minutes are the baseline)")
     if args.serve_count:
         serve_count(*args.serve_count)
         return
@@ -486,6 +531,15 @@ def main(argv: list[str] | None = None) -> None:
             **machine_info(zenoh=metadata.version("eclipse-zenoh"), mcap=metadata.version("mcap")),
             "load_average_before": load_average(),
         },
+        "summary_memory": {
+            "one_file": bench_index_memory(args.memory_s, None),
+            "files_of_600_s": bench_index_memory(args.memory_s, 600.0),
+        },
+    }
+    if args.memory_only:
+        print(json.dumps(result, indent=1))
+        return
+    result |= {
         "n": args.n,
         "writer_n": args.writer_n,
         "writer": {kind: bench_writer(kind, args.writer_n) for kind in args.kinds},

@@ -10,8 +10,9 @@ and joins its mesh with a Zenoh peer that subscribes every measurement and estim
   and measurements never answered by an estimate or an Error (counted from the vehicle's first
   answer; the last second of the run is left out, its answers may be in flight). The services'
   own counters are reported too: the observer's ``measurements_missed``, the recorder's
-  ``messages_missed`` and ``backlog_dropped``, the dashboard's ``backlog_dropped``, the
-  launcher's ``restarts`` and the sim's ``late_resyncs``.
+  ``messages_missed`` and ``backlog_dropped``, the dashboard's ``backlog_dropped`` and
+  ``backlog_max`` (its decoding queue's high-water mark), the launcher's ``restarts`` and the
+  sim's ``late_resyncs``.
 * **Latency.** Estimate receive time minus measurement receive time, both at the driver: p50,
   p99, max per minute and over the run. The observer gets each measurement straight from the
   sim, like the driver, so an answer can reach the driver before its measurement does (then
@@ -47,6 +48,15 @@ from services.transport.session import open_session
 
 WARMUP_MIN = 2.0
 WINDOW_MIN = 5.0
+OWN_COUNTERS = (
+    "measurements_missed",
+    "messages_missed",
+    "backlog_dropped",
+    "backlog_max",
+    "restarts",
+    "late_resyncs",
+)
+"""Counters of the services' Status reported in ``loss.services``."""
 
 
 def rss_bytes(pid: int) -> int | None:
@@ -244,7 +254,7 @@ def main(argv: list[str] | None = None) -> None:
     counters = {name: s.counters for name, s in status.items()}
     own = {}
     for name, c in counters.items():
-        for key in ("measurements_missed", "messages_missed", "backlog_dropped", "restarts", "late_resyncs"):
+        for key in OWN_COUNTERS:
             if key in c:
                 own[f"{name}.{key}"] = c[key]
     result["loss"] = {

@@ -85,13 +85,19 @@ class ZenohFeed:
         """Samples dropped as invalid [-]."""
         self.backlog_dropped = 0
         """Samples dropped because the decoder was behind [-]."""
+        self.backlog_max = 0
+        """Most samples that waited to be decoded at once so far [-]: the queue's high-water mark,
+        which sets the memory it took (about 1 kB a sample; at most ``max_backlog``)."""
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         if sample.kind != zenoh.SampleKind.PUT:
             return
-        if self._queue.qsize() >= self._max_backlog:
+        waiting = self._queue.qsize()
+        if waiting >= self._max_backlog:
             self.backlog_dropped += 1
             return
+        if waiting >= self.backlog_max:
+            self.backlog_max = waiting + 1
         self._queue.put((str(sample.key_expr), sample.payload.to_bytes()))
 
     def handle(self, key: str, payload: bytes) -> bool:

@@ -319,6 +319,7 @@ def _serve(
                 "received": feed.received,
                 "invalid": feed.invalid,
                 "backlog_dropped": feed.backlog_dropped,
+                "backlog_max": feed.backlog_max,
                 "frames": view.frames,
                 "chart_updates": panel.chart_updates,
                 "frame_failures": view.failures,

@@ -208,3 +208,30 @@ def test_feed_receives_again_when_the_peer_comes_back(endpoint: str) -> None:
     finally:
         live.close()
         session.close()
+
+
+class _Sample:
+    """What the feed's callback reads of a Zenoh sample."""
+
+    kind = zenoh.SampleKind.PUT
+
+    def __init__(self, key: str, payload: bytes) -> None:
+        self.key_expr = key
+        self.payload = zenoh.ZBytes(payload)
+
+
+def test_a_decoder_behind_is_bounded_counted_and_its_high_water_mark_reported() -> None:
+    """With the decoding thread not running, the queue fills to ``max_backlog``, then samples are
+    dropped and counted; ``backlog_max`` keeps the most that waited at once (it sets the memory
+    the queue took, what a soak's RSS step is read against)."""
+    feed = ZenohFeed(None, LiveStore(), max_backlog=5)  # type: ignore[arg-type]  # no session: no thread
+    payload = encode(measurement("heli1", 1))
+    for _ in range(3):
+        feed._on_sample(_Sample(keys.measurements("heli1"), payload))
+    assert (feed.backlog(), feed.backlog_max, feed.backlog_dropped) == (3, 3, 0)
+    for _ in range(4):
+        feed._on_sample(_Sample(keys.measurements("heli1"), payload))
+    assert (feed.backlog(), feed.backlog_max, feed.backlog_dropped) == (5, 5, 2)
+    while feed.backlog():
+        feed.handle(*feed._queue.get())
+    assert feed.backlog_max == 5 and feed.received == 5

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -109,6 +110,18 @@ def test_an_invalid_input_is_left_to_observe(field: str, value: float | None) ->
     assert observe_one(model, sample) is None
     est = observe(model, {key: np.array([v], dtype=np.float64) for key, v in sample.items()})
     assert est.invalid_input[0]  # what observe says of it
+
+
+@pytest.mark.parametrize("value", [1.7e308, -1e200])
+def test_an_absurd_magnitude_is_left_to_observe_without_a_warning(value: float) -> None:
+    """Finite but far outside any range (the service's ranges switched off): the product could
+    overflow, so the sample goes to observe, which answers it under np.errstate."""
+    model = MODELS["shipped"]
+    sample = {key: float(column[0]) for key, column in _inputs(model, np.array([60.0])).items()}
+    sample["a0_rad"] = value
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert observe_one(model, sample) is None
 
 
 def _answers(core: ObserverCore, items: list[Received]) -> list[tuple[str | None, bytes]]:

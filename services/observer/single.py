@@ -17,8 +17,9 @@ numpy's order, so the outputs, sigmas and envelope distance agree with ``observe
 (tested at 1e-12 on every kind of model).
 
 It answers only the ordinary case: a sample with an invalid input (non-finite, negative
-airspeed, non-positive density or weight) or with any non-finite result gives ``None``, and the
-caller hands it to ``observe``, which flags it and says what is wrong.
+airspeed, non-positive density or weight), an absurd magnitude (a standardised regressor beyond
+1e100) or any non-finite result gives ``None``, and the caller hands it to ``observe``, which
+flags it and says what is wrong.
 """
 
 from __future__ import annotations
@@ -44,6 +45,12 @@ from services.observer.runtime import (
 )
 
 __all__ = ["OneEstimate", "observe_one"]
+
+_MAGNITUDE = 1e100
+"""A sample whose standardised regressors reach this magnitude (an input far outside any
+physical range, possible only when the service's ranges are switched off) goes to ``observe``:
+its products could overflow, which ``observe`` handles under ``np.errstate``. (Below it the
+products stay finite: |z|^2 times the tables' entries, and T x with |x| < 1e100 times a scale.)"""
 
 
 class OneEstimate(NamedTuple):
@@ -226,9 +233,10 @@ def observe_one(model: ObserverModel, sample: Mapping[str, float]) -> OneEstimat
     # the same bits), one numpy product with the interval's block (its node's rows and the steps,
     # blended afterwards as observe blends many samples).
     tail = [c + w * d for c, d in zip(interval.tail, interval.tail_step, strict=True)]
-    z = [
-        (xj - (m + w * dm)) / (s + w * ds) for xj, m, dm, s, ds in zip(x, *interval.standardise, strict=True)
-    ]
+    standardise = zip(x, *interval.standardise, strict=True)
+    z = [(xj - (m + w * dm)) / (s + w * ds) for xj, m, dm, s, ds in standardise]
+    if not -_MAGNITUDE < min(z) <= max(z) < _MAGNITUDE:  # absurd: the products could overflow
+        return None
     block = interval.block
     if plan.hetero:
         cap, cap2 = SIGMA_Z_CAP, SIGMA_Z_CAP * SIGMA_Z_CAP

@@ -1,4 +1,5 @@
-"""Plausible wire messages for the transport, recorder and recovery tests.
+"""Plausible wire messages for the transport, recorder and recovery tests, and the comparison of
+two observer answers.
 
 Values depend on ``seq`` so that every payload differs (byte-for-byte comparisons after a
 recording or a recovery mean something) and a Truth matches the Measurement of its instant.

@@ -112,6 +112,19 @@ def test_an_invalid_input_is_left_to_observe(field: str, value: float | None) ->
     assert est.invalid_input[0]  # what observe says of it
 
 
+def test_a_model_reading_no_density_or_weight_answers_a_hover_sample() -> None:
+    """Only density and weight must be positive: without them nothing is checked but the
+    airspeed's sign, so a hover sample (airspeed 0) is answered, as observe answers it."""
+    model = identified_model(make_truth(measurements=("a0_rad", "a1s_rad", "b1s_rad", "theta_tr_rad")))
+    cols = _inputs(model, np.array([0.0]))
+    one = observe_one(model, {key: float(column[0]) for key, column in cols.items()})
+    assert one is not None
+    est = observe(model, cols)
+    assert not est.invalid_input[0]
+    for key, value in one.values.items():
+        assert value == pytest.approx(est.values[key][0], rel=1e-12, abs=1e-15), key
+
+
 @pytest.mark.parametrize("value", [1.7e308, -1e200])
 def test_an_absurd_magnitude_is_left_to_observe_without_a_warning(value: float) -> None:
     """Finite but far outside any range (the service's ranges switched off): the product could

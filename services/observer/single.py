@@ -135,7 +135,9 @@ def _block(tables: IntervalTables, hetero: bool) -> np.ndarray:
 
 def _getter(keys: Sequence[Any]) -> Callable[[Any], tuple[Any, ...]]:
     """``items -> tuple(items[k] for k in keys)``, as one C call (an itemgetter of one key gives
-    the item alone, so it is wrapped)."""
+    the item alone, so it is wrapped; none gives the empty tuple)."""
+    if not keys:
+        return lambda items: ()
     if len(keys) == 1:
         one = operator.itemgetter(keys[0])
         return lambda items: (one(items),)
@@ -164,7 +166,7 @@ def _plan(model: ObserverModel) -> _Plan:
         intervals=[_interval(tables, hetero) for tables in interval_tables(model)],
         node_mu=[float(mu) for mu in model.node_mu],
         read_inputs=_getter(inputs),
-        read_positive=_getter(positive or [airspeed]),
+        read_positive=_getter(positive),
         airspeed=airspeed,
         a1s=inputs.index("a1s_rad") if "a1s_rad" in inputs else -1,
         read_regressors=_getter([inputs.index(name) if name in inputs else 0 for name in model.measurements]),
@@ -204,7 +206,7 @@ def observe_one(model: ObserverModel, sample: Mapping[str, float]) -> OneEstimat
     numbers = list(map(float, raw))
     if not math.isfinite(sum(numbers)):  # a NaN or infinity among them (or a sum that overflows)
         return None
-    if min(plan.read_positive(numbers)) <= 0 or numbers[plan.airspeed] < 0:
+    if min(plan.read_positive(numbers), default=math.inf) <= 0 or numbers[plan.airspeed] < 0:
         return None
     x = list(plan.read_regressors(numbers))
     for j, derived in plan.derived:

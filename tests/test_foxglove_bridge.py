@@ -49,6 +49,8 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYOUT = ROOT / "docs" / "foxglove-layout.json"
 GOLDEN_FLIGHT = ROOT / "tests" / "data" / "golden" / "flight.mcap"
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+MESSAGE_HEADER_BYTES = struct.calcsize("<BIQ")
+"""Header of a binary message-data frame: opcode, subscription id, log time [ns]; the payload follows."""
 """What the client offers: the SDK's name of the protocol, and its former name."""
 runner = CliRunner()
 
@@ -167,7 +169,7 @@ async def _session(port: int, hub: Hub, key: str) -> dict[str, Any]:
         async with asyncio.timeout(WAIT_S):
             while True:
                 frame = await ws.recv()
-                if isinstance(frame, bytes) and frame[13:] != probe:
+                if isinstance(frame, bytes) and frame[MESSAGE_HEADER_BYTES:] != probe:
                     break
         return {"subprotocol": ws.subprotocol, "info": info, "channel": channel, "frame": frame, "sent": sent}
 
@@ -200,7 +202,7 @@ def test_a_foxglove_client_subscribes_and_receives_messages_that_validate(tmp_pa
         assert channel["schema"] == schema_json(Estimate)  # the schema of our MCAP files, as text
         frame: bytes = got["frame"]
         opcode, subscription, log_time_ns = struct.unpack_from("<BIQ", frame)
-        payload = frame[13:]
+        payload = frame[MESSAGE_HEADER_BYTES:]
         assert (opcode, subscription) == (0x01, 42)
         assert log_time_ns > 1_600_000_000 * 10**9  # the bridge's receive time, Unix [ns]
         message = json.loads(payload)

@@ -21,6 +21,9 @@ and joins its mesh with a Zenoh peer that subscribes every measurement and estim
 * **Memory.** RSS of every service (pids from their Status) and of the launcher, sampled every
   ``--sample-s``. Growth = median RSS of the last 5 minutes over the median of minutes 2-7
   (the first two minutes are warm-up: caches, the history buffers of the dashboard filling).
+  ``largest_step`` gives each service's largest rise between two samples, with its heartbeat
+  before and after: ``python_blocks`` (the interpreter's objects) and its own counters, to
+  tell Python objects or a queue's high-water mark from memory outside them.
 """
 
 from __future__ import annotations
@@ -163,6 +166,30 @@ def percentiles(values: Any) -> dict[str, float] | None:
     }
 
 
+def context(status: Status | None) -> dict[str, Any]:
+    """What a service's last heartbeat said that may explain its memory: ``python_blocks``
+    (the interpreter's objects) and the :data:`OWN_COUNTERS` it has."""
+    if status is None:
+        return {}
+    found: dict[str, Any] = {k: v for k, v in status.counters.items() if k in OWN_COUNTERS}
+    if "python_blocks" in status.detail:
+        found["python_blocks"] = status.detail["python_blocks"]
+    return found
+
+
+def largest_step(series: list[tuple[float, int, dict[str, Any]]]) -> dict[str, Any]:
+    """The largest rise of RSS between two consecutive samples, with the heartbeat context
+    before and after it (did the Python objects or a queue's high-water mark rise with it?)."""
+    k = max(range(1, len(series)), key=lambda i: series[i][1] - series[i - 1][1])
+    (t0, r0, c0), (t1, r1, c1) = series[k - 1], series[k]
+    return {
+        "t_min": [round(t0 / 60, 2), round(t1 / 60, 2)],
+        "rss_mb": round((r1 - r0) / 2**20, 1),
+        "before": c0,
+        "after": c1,
+    }
+
+
 def growth(series: list[tuple[float, int]]) -> dict[str, Any]:
     """RSS growth of one service: median of the last window over the median after warm-up."""
     t_end = series[-1][0]
@@ -178,12 +205,18 @@ def growth(series: list[tuple[float, int]]) -> dict[str, Any]:
         "rss_max_mb": round(max(r for _, r in series) / 2**20, 1),
         "samples": len(series),
         # a ratchet (steps at load peaks, then flat) or a leak (a steady climb)?
-        "rss_mb_per_5_minutes": [
-            round(float(np.median([r for t, r in series if m * 60 <= t < (m + 5) * 60])) / 2**20, 1)
-            for m in range(0, int(t_end // 60) + 1, 5)
-            if any(m * 60 <= t < (m + 5) * 60 for t, _ in series)
-        ],
+        "rss_mb_per_5_minutes": per_5_minutes(series, scale=2**20),
     }
+
+
+def per_5_minutes(series: list[tuple[float, int]], scale: float) -> list[float]:
+    """Median of ``value / scale`` in each 5 minutes of ``(t_s, value)`` samples."""
+    t_end = series[-1][0]
+    return [
+        round(float(np.median([v for t, v in series if m * 60 <= t < (m + 5) * 60])) / scale, 1)
+        for m in range(0, int(t_end // 60) + 1, 5)
+        if any(m * 60 <= t < (m + 5) * 60 for t, _ in series)
+    ]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -214,6 +247,7 @@ def main(argv: list[str] | None = None) -> None:
         if up.poll() is not None:
             raise SystemExit(group.log("up")[-3000:])
         rss: dict[str, list[tuple[float, int]]] = {"launcher": []}
+        timeline: dict[str, list[tuple[float, int, dict[str, Any]]]] = {}
         loads: list[list[float]] = []
         in_process: dict[int, list[tuple[float, float]]] = {}
         with open_session(session_config("peer", connect=[endpoint]), handle_signals=False) as live:
@@ -223,11 +257,14 @@ def main(argv: list[str] | None = None) -> None:
             while time.monotonic() < end and up.poll() is None:
                 t = time.monotonic() - soak.t0
                 pids = {**soak.pids(), "launcher": up.pid}
+                with soak.lock:
+                    beats = dict(soak.status)
                 for name, pid in pids.items():
                     cpu0.setdefault(name, (pid, cpu_seconds(pid), time.monotonic()))
                     value = rss_bytes(pid)
                     if value is not None:
                         rss.setdefault(name, []).append((t, value))
+                        timeline.setdefault(name, []).append((t, value, context(beats.get(name))))
                 loads.append(load_average())
                 with soak.lock:
                     observer = soak.status.get("observer")
@@ -273,6 +310,12 @@ def main(argv: list[str] | None = None) -> None:
         m: {"p50": round(float(p[0]), 1), "p99": round(float(p[1]), 1)} for m, p in medians.items()
     }
     result["memory"] = {name: growth(series) for name, series in rss.items() if series}
+    for name, series in timeline.items():
+        if len(series) > 1:
+            result["memory"][name]["largest_step"] = largest_step(series)
+        blocks = [(t, c["python_blocks"]) for t, _, c in series if "python_blocks" in c]
+        if blocks:
+            result["memory"][name]["python_blocks_per_5_minutes"] = per_5_minutes(blocks, scale=1.0)
     result["cpu_cores"] = cores
     result["machine"]["load_average_after"] = load_average()
     result["machine"]["load_average_1min_range"] = [min(x[0] for x in loads), max(x[0] for x in loads)]

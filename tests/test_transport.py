@@ -478,6 +478,8 @@ def test_heartbeat_publishes_valid_status_with_counters_host_and_states() -> Non
             assert status.detail["file"] == "a.mcap"
             assert status.detail["pid"] == os.getpid()
             assert isinstance(status.detail["host"], str) and status.detail["host"]
+            blocks = status.detail["python_blocks"]
+            assert isinstance(blocks, int) and blocks > 1000  # this interpreter's objects
         assert wait_until(lambda: "stopping" in states, 60)
     assert "running" in states
 

@@ -7,7 +7,9 @@ the service's clock (Unix time [s]), ``uptime_s`` the time since the heartbeat
 was created. ``counters`` and ``detail`` come from callables the service
 provides; ``detail`` always carries ``host`` (the host name: in a container,
 the container's) and ``pid``, which ``rotorstate probe --local`` uses as a
-container health check. When the session was opened with
+container health check, and ``python_blocks`` (:func:`sys.getallocatedblocks`, the
+objects the interpreter's allocator holds: a soak tells from it whether a rise of the
+process's resident memory is Python objects or memory outside them). When the session was opened with
 :func:`~services.transport.session.open_session`, the counters also carry
 ``zenoh_transports_opened`` / ``zenoh_transports_closed`` and ``detail``
 ``zenoh_transports`` (links open now) from its
@@ -24,6 +26,7 @@ import logging
 import os
 import queue
 import socket
+import sys
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -104,6 +107,7 @@ class Heartbeat:
         """The Status message a beat would publish now (advances ``seq``)."""
         counters = {str(k): int(v) for k, v in self._counters().items()}
         detail: dict[str, str | int | float] = {"host": self._host, "pid": os.getpid()}
+        detail["python_blocks"] = sys.getallocatedblocks()
         if self._watch is not None:
             counters.update(self._watch.counters())
             detail["zenoh_transports"] = self._watch.transports

@@ -13,10 +13,12 @@ COPY pyproject.toml README.md ./
 COPY services ./services
 COPY dashboard ./dashboard
 COPY schemas ./schemas
-# The simulator's numba kernel is compiled at build time into NUMBA_CACHE_DIR (owned by the
-# service user, which numba requires of a cache directory), so containers only load it.
+# The numba kernels of the simulator and the observer are compiled at build time into
+# NUMBA_CACHE_DIR (owned by the service user, which numba requires of a cache directory), so
+# containers only load them.
 RUN pip install . \
     && python -c "from services.sim.airframe import load_airframe; from services.sim.dynamics import warm_up; warm_up(load_airframe())" \
+    && python -c "from services.observer.model_file import load_model, DEFAULT_MODEL_PATH; from services.observer.single import prepare; assert prepare([load_model(DEFAULT_MODEL_PATH)])" \
     && useradd --create-home --uid 10001 rotorstate \
     && chown -R rotorstate /opt/rotorstate/numba-cache \
     && mkdir -p /data /etc/rotorstate \

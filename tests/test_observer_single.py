@@ -1,12 +1,14 @@
-"""The one-sample fast path (``observe_one``) gives what the vectorised ``observe`` gives, on every
-kind of model, and leaves every sample it cannot answer to ``observe``; the service's answers
-to small batches (fast path) and large ones (vectorised) are the same messages, their numbers
-equal to rounding (1e-12)."""
+"""The one-sample fast path (``observe_one``, its compiled kernel) gives what the vectorised
+``observe`` gives, on every kind of model, and leaves every sample it cannot answer to
+``observe``: until its model is prepared, and for good when the kernel cannot load; the
+service's answers to small batches (fast path) and large ones (vectorised) are the same
+messages, their numbers equal to rounding (1e-12)."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 import time
 import warnings
 
@@ -16,12 +18,14 @@ from message_helpers import assert_same_answer, measurement
 from test_observer_runtime import inputs_at
 from test_observer_synthetic import identified_model, make_truth
 
+import services.observer
+import services.observer.single as single
 from services.observer.model import ObserverModel
 from services.observer.model_file import DEFAULT_MODEL_PATH, load_model
 from services.observer.presets import PRESETS
 from services.observer.runtime import observe
 from services.observer.service import SINGLE_MAX, ObserverCore, Received
-from services.observer.single import observe_one
+from services.observer.single import observe_one, prepare
 from services.transport.publish import encode
 
 AIRSPEEDS_KN = np.linspace(10.0, 140.0, 300)  # below, between and beyond every model's nodes
@@ -52,6 +56,15 @@ def _models() -> dict[str, ObserverModel]:
 
 
 MODELS = _models()
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _prepared() -> None:
+    """The compiled kernel loaded for every model of this module (as the service does it, in
+    the background, at start)."""
+    assert prepare(MODELS.values())
+    assert single.kernel_state() == "compiled"
+
 
 BUS = {"n_x": 0.0, "n_y": 0.0, "n_z": 1.0, "theta0_rad": 0.16, "theta1s_rad": -0.03, "theta1c_rad": 0.01}
 BUS |= {"phi_rad": 0.0, "theta_rad": 0.0, "p_rad_s": 0.0, "q_rad_s": 0.0, "r_rad_s": 0.0}
@@ -116,6 +129,7 @@ def test_a_model_reading_no_density_or_weight_answers_a_hover_sample() -> None:
     """Only density and weight must be positive: without them nothing is checked but the
     airspeed's sign, so a hover sample (airspeed 0) is answered, as observe answers it."""
     model = identified_model(make_truth(measurements=("a0_rad", "a1s_rad", "b1s_rad", "theta_tr_rad")))
+    assert prepare([model])
     cols = _inputs(model, np.array([0.0]))
     one = observe_one(model, {key: float(column[0]) for key, column in cols.items()})
     assert one is not None
@@ -163,3 +177,37 @@ def test_the_service_answers_small_and_large_batches_with_the_same_bytes() -> No
     assert kinds.count("estimates") == len(items) - 1 and kinds.count("errors") == 1
     flags = {tuple(json.loads(p)["flags"]) for key, p in small if key.endswith("estimates")}
     assert ("extrapolated",) in flags or ("extrapolated", "off_envelope") in flags
+
+
+def test_a_model_not_prepared_is_left_to_observe_until_its_background_preparation_ends() -> None:
+    """A model the service has not prepared (another airframe's, loaded later): its first
+    samples give None (observe answers them) and start its preparation in the background;
+    then it answers, with what observe gives."""
+    model = dataclasses.replace(MODELS["three nodes"])  # a new model object: not prepared
+    sample = {key: float(column[0]) for key, column in _inputs(model, np.array([45.0])).items()}
+    assert observe_one(model, sample) is None
+    deadline = time.monotonic() + 60.0
+    while (one := observe_one(model, sample)) is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert one is not None
+    expected = observe_one(MODELS["three nodes"], sample)
+    assert expected is not None and one == expected
+
+
+def test_a_kernel_that_cannot_load_leaves_every_sample_to_observe(monkeypatch: pytest.MonkeyPatch) -> None:
+    """numba missing or broken: prepare says so once (state, log) and never retries; every
+    sample goes to observe, and the service still answers it."""
+    monkeypatch.setattr(single, "_kernel", None)
+    monkeypatch.setattr(single, "_state", "not loaded")
+    monkeypatch.setitem(sys.modules, "services.observer.compiled", None)  # the import fails
+    monkeypatch.delattr(services.observer, "compiled", raising=False)
+    model = dataclasses.replace(MODELS["shipped"])
+    assert not prepare([model])
+    assert single.kernel_state().startswith("unavailable: ModuleNotFoundError")
+    sample = {key: float(column[0]) for key, column in _inputs(model, np.array([60.0])).items()}
+    assert observe_one(model, sample) is None
+    single.prepare_in_background([model])  # no retry: nothing pending, no thread
+    assert not single._pending
+    payload = encode(measurement(0, "sim1").model_copy(update={"airspeed_m_s": 30.0, **BUS}))
+    answer = ObserverCore(model).process([Received("rotorstate/sim1/measurements", payload, len(payload), 0)])
+    assert answer[0].error is None and answer[0].key == "rotorstate/sim1/estimates"

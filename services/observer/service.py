@@ -65,7 +65,7 @@ from services.observer.model import KNOT_M_S, ObserverModel, unit_of
 from services.observer.model_file import DEFAULT_MODEL_PATH, load_model
 from services.observer.runtime import ESTIMATE_VALUE_NAMES, Estimates, observe
 from services.observer.shards import Shard
-from services.observer.single import observe_one
+from services.observer.single import kernel_state, observe_one, prepare_in_background
 from services.observer.validation import (
     DEFAULT_MAX_PAYLOAD_BYTES,
     ERROR_KINDS,
@@ -118,8 +118,8 @@ LATENCY_WINDOW = 2048
 MAX_CACHED_PUBLISHERS = 1024
 """Output keys that get a declared publisher; further keys are put through the session."""
 SINGLE_MAX = 4
-"""Batches of at most this many valid samples are answered one sample at a time with Python
-floats (:func:`~services.observer.single.observe_one`); larger ones by the vectorised ``observe``
+"""Batches of at most this many valid samples are answered one sample at a time (the compiled
+:func:`~services.observer.single.observe_one`); larger ones by the vectorised ``observe``
 (whose cost per call hardly depends on the number of samples). Measured in docs/benchmarks.md."""
 _MAX_SOURCE_KEY = 512
 _MAX_CACHED_ROUTES = 4096
@@ -834,6 +834,7 @@ def run_observer(
                 "key": settings.key,
                 "shard": str(settings.shard),
                 "channel_capacity": settings.channel_capacity,
+                "kernel": kernel_state(),
             }
             gap = core.gaps.last_gap()
             if gap:
@@ -854,6 +855,7 @@ def run_observer(
             detail=detail,
         )
         worker.start()
+        prepare_in_background((model,))  # the compiled one-sample path; observe answers meanwhile
         queryable = serve_json(live.session, keys.OBSERVER_MODEL, lambda _request: summary)
         try:
             heartbeat.start()

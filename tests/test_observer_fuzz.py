@@ -35,6 +35,9 @@ from services.observer.service import estimate_json
 from services.observer.validation import (
     PAYLOAD_ERROR_KINDS,
     Rejection,
+    _check_ranges,
+    _check_required,
+    _passes,
     limits_for_model,
     validate_measurement,
 )
@@ -144,6 +147,32 @@ def test_an_optional_field_the_model_needs_is_answered_invalid_input_naming_it()
     assert isinstance(
         validate_measurement(json.dumps({**VALID, "n_z": None}).encode(), "fuzz", limits), Rejection
     )
+
+
+field_values = (
+    st.none()
+    | st.floats()  # NaN and infinities included
+    | st.sampled_from([0.0, -0.0, 1e-9, 1e6])
+)
+
+
+@given(
+    st.dictionaries(st.sampled_from(list(MEASUREMENT_FIELDS)), field_values, max_size=6),
+    st.sampled_from([0, 7, 2**53 - 1, 2**53, 2**64]),
+)
+@settings(max_examples=300, deadline=None)
+def test_the_fast_range_check_agrees_with_the_field_by_field_checks(
+    update: dict[str, float | None], seq: int
+) -> None:
+    """``_passes`` (C calls) says True exactly when the field-by-field checks find nothing and
+    every ranged field is measured; False sends the sample to those checks, which then decide."""
+    limits = limits_for_model(load_model(GOLDEN_MODEL))
+    limits = replace(limits, required=("altitude_m",))  # a required optional field too
+    fields = {name: VALID.get(name) for name in MEASUREMENT_FIELDS} | update
+    m = Measurement.model_construct(**{"vehicle": "fuzz", "seq": seq, "t_s": 0.0, **fields})
+    slow = _check_ranges(m, limits) or _check_required(m, limits)
+    all_measured = all(m.__dict__[name] is not None for name in limits.ranges)
+    assert _passes(m, limits) == (slow is None and all_measured)
 
 
 def test_the_valid_template_is_accepted() -> None:

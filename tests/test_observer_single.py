@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import sys
 import time
 import warnings
@@ -211,3 +212,27 @@ def test_a_kernel_that_cannot_load_leaves_every_sample_to_observe(monkeypatch: p
     payload = encode(measurement(0, "sim1").model_copy(update={"airspeed_m_s": 30.0, **BUS}))
     answer = ObserverCore(model).process([Received("rotorstate/sim1/measurements", payload, len(payload), 0)])
     assert answer[0].error is None and answer[0].key == "rotorstate/sim1/estimates"
+
+
+def test_every_derived_regressor_has_a_compiled_formula_that_agrees() -> None:
+    """The kernel's derived regressors (compiled.derived) are model.py's, on ordinary and edge
+    values (hover, a climb steeper than the airspeed, no density, NaN): a derived regressor
+    added to one table and not the other fails here."""
+    from services.observer.compiled import DERIVED_KINDS, derived
+    from services.observer.model import DERIVED_MEASUREMENTS
+
+    assert set(DERIVED_KINDS) == set(DERIVED_MEASUREMENTS)
+    rng = np.random.default_rng(5)
+    edges = [0.0, -0.5, 1.2, 0.5, 60.0, -80.0, float("nan")]
+    for name, (sources, formula) in DERIVED_MEASUREMENTS.items():
+        for _ in range(200):
+            values = [
+                float(rng.choice(edges)) if rng.random() < 0.3 else float(rng.normal(5, 20)) for _ in sources
+            ]
+            expected = float(formula(dict(zip(sources, values, strict=True))))
+            padded = [*values, 0.0, 0.0][:3]
+            got = derived(DERIVED_KINDS[name], *padded)
+            if math.isnan(expected):
+                assert math.isnan(got), (name, values)
+            else:
+                assert got == pytest.approx(expected, rel=1e-14, abs=1e-300), (name, values)

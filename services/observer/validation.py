@@ -47,8 +47,10 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 from pydantic import ValidationError
@@ -142,6 +144,18 @@ class Limits:
     ranges: Mapping[str, tuple[float, float]] = field(default_factory=lambda: dict(DEFAULT_RANGES))
     max_payload_bytes: int = DEFAULT_MAX_PAYLOAD_BYTES
     required: tuple[str, ...] = ()
+
+    @cached_property
+    def _fast(self) -> tuple[Any, tuple[float, ...], tuple[float, ...], Any]:
+        """For :func:`_passes`: the getters of the ranged and of the required fields, the lows
+        and the highs (one C call each instead of a Python loop over some 25 fields)."""
+        names = tuple(self.ranges)
+        return (
+            _getter(names),
+            tuple(low for low, _ in self.ranges.values()),
+            tuple(high for _, high in self.ranges.values()),
+            _getter(self.required),
+        )
 
     def describe(self) -> dict[str, Any]:
         """JSON-able form (the model queryable's ``limits``)."""
@@ -307,6 +321,25 @@ def too_large(size: int, limits: Limits) -> Rejection:
     )
 
 
+def _getter(names: tuple[str, ...]) -> Any:
+    """``mapping -> tuple of its values at names`` (one C call)."""
+    if len(names) > 1:
+        return operator.itemgetter(*names)
+    return (lambda fields: (fields[names[0]],)) if names else (lambda fields: ())
+
+
+def _passes(measurement: Measurement, limits: Limits) -> bool:
+    """True when the measurement is within ``limits`` (ranges and required fields), checked in
+    C calls; False when it is not or may not be (an unmeasured field among the ranged ones, a
+    NaN): then :func:`_check_ranges` and :func:`_check_required` say which (or that it is)."""
+    ranged, lows, highs, required = limits._fast
+    fields = measurement.__dict__
+    values = ranged(fields)
+    if None in values or None in required(fields):
+        return False
+    return all(map(operator.le, lows, values)) and all(map(operator.le, values, highs))
+
+
 def _check_ranges(measurement: Measurement, limits: Limits) -> Rejection | None:
     fields = measurement.__dict__  # pydantic keeps the field values there
     for name, (low, high) in limits.ranges.items():
@@ -349,6 +382,8 @@ def extra_limits(limits: Limits, checked: Limits) -> Limits | None:
 def check_limits(measurement: Measurement, limits: Limits) -> Rejection | None:
     """The rejection of a validated measurement outside ``limits`` (ranges, then required
     fields), or None."""
+    if _passes(measurement, limits):
+        return None
     return _check_ranges(measurement, limits) or _check_required(measurement, limits)
 
 
@@ -379,6 +414,8 @@ def validate_measurement(
         if key_vehicle is not None and measurement.vehicle != key_vehicle:
             detail = f"payload vehicle {measurement.vehicle!r} differs from the key's vehicle {key_vehicle!r}"
             return Rejection("wrong_vehicle", detail, "vehicle", measurement.seq)
+        if _passes(measurement, limits):
+            return measurement
         return _check_ranges(measurement, limits) or _check_required(measurement, limits) or measurement
     except Exception as exc:  # a bug here must not take the service down
         return Rejection("internal_error", _clip(f"validation failed: {type(exc).__name__}: {exc}"))

@@ -117,10 +117,12 @@ LATENCY_WINDOW = 2048
 """Samples over which the heartbeat's latency percentiles are taken."""
 MAX_CACHED_PUBLISHERS = 1024
 """Output keys that get a declared publisher; further keys are put through the session."""
-SINGLE_MAX = 4
+SINGLE_MAX = 128
 """Batches of at most this many valid samples are answered one sample at a time (the compiled
 :func:`~services.observer.single.observe_one`); larger ones by the vectorised ``observe``
-(whose cost per call hardly depends on the number of samples). Measured in docs/benchmarks.md."""
+(whose cost per call hardly depends on the number of samples). With the compiled kernel the
+one-sample path cost no more per sample than ``observe`` up to batches of 256 and more at 1024
+(``ObserverCore.process``, shipped model; docs/benchmarks.md, "One compiled call per sample")."""
 _MAX_SOURCE_KEY = 512
 _MAX_CACHED_ROUTES = 4096
 _STOP = object()

@@ -236,3 +236,17 @@ def test_every_derived_regressor_has_a_compiled_formula_that_agrees() -> None:
                 assert math.isnan(got), (name, values)
             else:
                 assert got == pytest.approx(expected, rel=1e-14, abs=1e-300), (name, values)
+
+
+def test_the_numpy_backend_answers_every_sample_with_observe(monkeypatch: pytest.MonkeyPatch) -> None:
+    """ROTORSTATE_OBSERVER_BACKEND=numpy: no kernel (nothing imported, state "off"), every
+    sample left to observe, no background preparation started."""
+    monkeypatch.setattr(single, "_kernel", None)
+    monkeypatch.setattr(single, "_state", "not loaded")
+    monkeypatch.setenv(single.BACKEND_ENV, "numpy")
+    model = dataclasses.replace(MODELS["shipped"])
+    assert not prepare([model])
+    assert single.kernel_state() == "off"
+    sample = {key: float(column[0]) for key, column in _inputs(model, np.array([60.0])).items()}
+    assert observe_one(model, sample) is None
+    assert not single._pending

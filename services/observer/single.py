@@ -15,7 +15,9 @@ about a second, compiling it once per machine a few seconds): the service starts
 background (:func:`prepare_in_background`) as it starts answering, and until a model is
 prepared :func:`observe_one` gives ``None`` for its samples (and prepares it, should nobody
 have), so the caller answers with ``observe``: a restarting observer answers at once, a little
-slower for its first second. :func:`kernel_state` says where the kernel is.
+slower for its first second. :func:`kernel_state` says where the kernel is. The kernel costs
+the process about 120 MB (numba and LLVM); ``ROTORSTATE_OBSERVER_BACKEND=numpy`` does without
+it (every sample answered by ``observe``).
 
 It answers only the ordinary case: a sample with an invalid input (non-finite, negative
 airspeed, non-positive density or weight), an absurd magnitude (a standardised regressor beyond
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import logging
 import operator
+import os
 import threading
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
@@ -39,6 +42,10 @@ from services.observer.model import ObserverModel
 __all__ = ["OneEstimate", "kernel_state", "observe_one", "prepare", "prepare_in_background"]
 
 logger = logging.getLogger(__name__)
+
+BACKEND_ENV = "ROTORSTATE_OBSERVER_BACKEND"
+"""Environment variable: ``numba`` (default) or ``numpy`` (no compiled kernel: every sample is
+answered by ``observe``, and the process spares the about 120 MB that numba and LLVM take)."""
 
 _kernel: Callable[..., int] | None = None
 """:func:`services.observer.compiled.estimate` once :func:`prepare` has loaded it."""
@@ -101,7 +108,8 @@ def _make_plan(model: ObserverModel) -> _Plan:
 
 
 def kernel_state() -> str:
-    """``"compiled"`` (loaded), ``"loading"``, ``"not loaded"`` (yet), or ``"unavailable: <why>"``."""
+    """``"compiled"`` (loaded), ``"loading"``, ``"not loaded"`` (yet), ``"off"``
+    (:data:`BACKEND_ENV` is ``numpy``) or ``"unavailable: <why>"``."""
     return _state
 
 
@@ -114,7 +122,11 @@ def prepare(models: Iterable[ObserverModel]) -> bool:
     global _kernel, _pack, _state
     models = list(models)
     with _lock:
-        if _state.startswith("unavailable"):
+        if _state.startswith("unavailable") or _state == "off":
+            return False
+        if os.environ.get(BACKEND_ENV, "numba") == "numpy":
+            _state = "off"
+            logger.info("%s=numpy: the observer answers every sample with observe", BACKEND_ENV)
             return False
         try:
             if _kernel is None:
@@ -143,7 +155,7 @@ def prepare_in_background(models: Iterable[ObserverModel]) -> None:
     until it is done, :func:`observe_one` gives None for these models."""
     with _lock:
         todo = [model for model in models if id(model) not in _pending]
-        if not todo or _state.startswith("unavailable"):
+        if not todo or _state.startswith("unavailable") or _state == "off":
             return
         _pending.update(id(model) for model in todo)
     threading.Thread(target=prepare, args=(todo,), name="observer-kernel", daemon=True).start()

@@ -10,6 +10,7 @@ import dataclasses
 import json
 import math
 import sys
+import threading
 import time
 import warnings
 
@@ -250,3 +251,22 @@ def test_the_numpy_backend_answers_every_sample_with_observe(monkeypatch: pytest
     sample = {key: float(column[0]) for key, column in _inputs(model, np.array([60.0])).items()}
     assert observe_one(model, sample) is None
     assert not single._pending
+
+
+def test_observe_one_never_waits_for_a_preparation_under_way() -> None:
+    """While the kernel loads (the preparation holds its lock for about a second), the worker's
+    observe_one of a model not prepared yet returns None at once (observe answers) instead of
+    waiting for the lock; the model is prepared once the lock is free."""
+    model = dataclasses.replace(MODELS["three nodes"])
+    sample = {key: float(column[0]) for key, column in _inputs(model, np.array([45.0])).items()}
+    answers: list[object] = []
+    with single._lock:  # a preparation under way
+        worker = threading.Thread(target=lambda: answers.append(observe_one(model, sample)))
+        worker.start()
+        worker.join(timeout=30.0)
+        assert not worker.is_alive(), "observe_one waited for the preparation's lock"
+    assert answers == [None]
+    deadline = time.monotonic() + 60.0
+    while observe_one(model, sample) is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert observe_one(model, sample) is not None

@@ -51,7 +51,8 @@ _kernel: Callable[..., int] | None = None
 """:func:`services.observer.compiled.estimate` once :func:`prepare` has loaded it."""
 _pack: Callable[[ObserverModel], Any] | None = None
 _state = "not loaded"
-_lock = threading.Lock()
+_lock = threading.Lock()  # held while the kernel loads or a model is prepared (seconds)
+_pending_lock = threading.Lock()  # held only to update _pending (the worker takes it)
 _pending: set[int] = set()  # ids of the models being prepared in the background
 
 
@@ -146,14 +147,16 @@ def prepare(models: Iterable[ObserverModel]) -> bool:
             logger.warning("the observer's compiled kernel is unavailable (%s); observe answers", _state)
             return False
         finally:
-            _pending.difference_update(id(model) for model in models)
+            with _pending_lock:
+                _pending.difference_update(id(model) for model in models)
     return True
 
 
 def prepare_in_background(models: Iterable[ObserverModel]) -> None:
     """:func:`prepare` in a daemon thread (once per model), so the caller keeps answering:
-    until it is done, :func:`observe_one` gives None for these models."""
-    with _lock:
+    until it is done, :func:`observe_one` gives None for these models. Never waits for a
+    preparation under way (the service's worker calls it)."""
+    with _pending_lock:
         todo = [model for model in models if id(model) not in _pending]
         if not todo or _state.startswith("unavailable") or _state == "off":
             return

@@ -62,6 +62,11 @@ OWN_COUNTERS = (
 """Counters of the services' Status reported in ``loss.services``."""
 
 
+MEMORY_DETAIL = ("python_blocks", "malloc_in_use_kb", "malloc_free_kb")
+"""Heartbeat details of a service's memory, sampled with its RSS (``python_blocks_per_5_minutes``
+and the like)."""
+
+
 def rss_bytes(pid: int) -> int | None:
     """Resident set size of a process [B] (Linux /proc), None when it is gone."""
     try:
@@ -172,8 +177,9 @@ def context(status: Status | None) -> dict[str, Any]:
     if status is None:
         return {}
     found: dict[str, Any] = {k: v for k, v in status.counters.items() if k in OWN_COUNTERS}
-    if "python_blocks" in status.detail:
-        found["python_blocks"] = status.detail["python_blocks"]
+    for key in MEMORY_DETAIL:
+        if key in status.detail:
+            found[key] = status.detail[key]
     return found
 
 
@@ -313,9 +319,10 @@ def main(argv: list[str] | None = None) -> None:
     for name, series in timeline.items():
         if len(series) > 1:
             result["memory"][name]["largest_step"] = largest_step(series)
-        blocks = [(t, c["python_blocks"]) for t, _, c in series if "python_blocks" in c]
-        if blocks:
-            result["memory"][name]["python_blocks_per_5_minutes"] = per_5_minutes(blocks, scale=1.0)
+        for key in MEMORY_DETAIL:
+            values = [(t, c[key]) for t, _, c in series if key in c]
+            if values:
+                result["memory"][name][f"{key}_per_5_minutes"] = per_5_minutes(values, scale=1.0)
     result["cpu_cores"] = cores
     result["machine"]["load_average_after"] = load_average()
     result["machine"]["load_average_1min_range"] = [min(x[0] for x in loads), max(x[0] for x in loads)]

@@ -480,6 +480,8 @@ def test_heartbeat_publishes_valid_status_with_counters_host_and_states() -> Non
             assert isinstance(status.detail["host"], str) and status.detail["host"]
             blocks = status.detail["python_blocks"]
             assert isinstance(blocks, int) and blocks > 1000  # this interpreter's objects
+            # glibc (this machine, the images): the C allocator's memory in use and kept free
+            assert status.detail["malloc_in_use_kb"] > 0 and status.detail["malloc_free_kb"] >= 0
         assert wait_until(lambda: "stopping" in states, 60)
     assert "running" in states
 

@@ -9,7 +9,9 @@ provides; ``detail`` always carries ``host`` (the host name: in a container,
 the container's) and ``pid``, which ``rotorstate probe --local`` uses as a
 container health check, and ``python_blocks`` (:func:`sys.getallocatedblocks`, the
 objects the interpreter's allocator holds: a soak tells from it whether a rise of the
-process's resident memory is Python objects or memory outside them). When the session was opened with
+process's resident memory is Python objects or memory outside them), and with glibc
+``malloc_in_use_kb`` and ``malloc_free_kb`` (:mod:`services.transport.memory`: what the C
+allocator handed out, and what it keeps after a free). When the session was opened with
 :func:`~services.transport.session.open_session`, the counters also carry
 ``zenoh_transports_opened`` / ``zenoh_transports_closed`` and ``detail``
 ``zenoh_transports`` (links open now) from its
@@ -37,6 +39,7 @@ from pydantic import ValidationError
 
 from services.contract.messages import Status
 from services.transport import keys
+from services.transport.memory import allocator_kb
 from services.transport.publish import encode, json_publisher
 from services.transport.watch import watch_of
 
@@ -108,6 +111,7 @@ class Heartbeat:
         counters = {str(k): int(v) for k, v in self._counters().items()}
         detail: dict[str, str | int | float] = {"host": self._host, "pid": os.getpid()}
         detail["python_blocks"] = sys.getallocatedblocks()
+        detail.update(allocator_kb())
         if self._watch is not None:
             counters.update(self._watch.counters())
             detail["zenoh_transports"] = self._watch.transports

@@ -1,0 +1,62 @@
+"""What the C allocator holds, for the heartbeats: memory in use and kept free (glibc).
+
+A process's resident memory (RSS) can rise while its Python objects do not (``python_blocks``
+in every Status stays flat): large buffers (numpy arrays, Zenoh's and viser's native memory)
+or memory the allocator keeps after it was freed (fragmentation of its per-thread arenas).
+:func:`allocator_kb` tells the two apart with glibc's ``mallinfo2`` (glibc 2.33 and later; the
+sums over all arenas): ``malloc_in_use_kb`` (bytes handed out: ``uordblks`` plus the
+``mmap``-ed large blocks ``hblkhd``) and ``malloc_free_kb`` (``fordblks``: freed, still held).
+Elsewhere (musl, macOS) it gives nothing.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Callable
+
+__all__ = ["allocator_kb"]
+
+
+class _Mallinfo2(ctypes.Structure):
+    """glibc's ``struct mallinfo2`` (malloc.h), every field a size_t [B]."""
+
+    _fields_ = [
+        (name, ctypes.c_size_t)
+        for name in (
+            "arena",
+            "ordblks",
+            "smblks",
+            "hblks",
+            "hblkhd",
+            "usmblks",
+            "fsmblks",
+            "uordblks",
+            "fordblks",
+            "keepcost",
+        )
+    ]
+
+
+def _load() -> Callable[[], _Mallinfo2] | None:
+    try:
+        function = ctypes.CDLL(None).mallinfo2
+    except (AttributeError, OSError):
+        return None
+    function.restype = _Mallinfo2
+    function.argtypes = []
+    return function
+
+
+_MALLINFO2 = _load()
+
+
+def allocator_kb() -> dict[str, int]:
+    """``{"malloc_in_use_kb": ..., "malloc_free_kb": ...}`` of this process [kB], or ``{}``
+    where glibc's ``mallinfo2`` is missing. Cheap (microseconds; it walks the arenas)."""
+    if _MALLINFO2 is None:
+        return {}
+    info = _MALLINFO2()
+    return {
+        "malloc_in_use_kb": (info.uordblks + info.hblkhd) // 1024,
+        "malloc_free_kb": info.fordblks // 1024,
+    }

@@ -50,6 +50,7 @@ from dashboard.scene import Scene, SceneSettings, VehicleView
 from dashboard.store import LiveStore, StoreSettings
 from services.transport.config import TransportSettings
 from services.transport.heartbeat import Heartbeat
+from services.transport.memory import release_free_memory
 from services.transport.session import open_session
 from services.transport.shutdown import Shutdown
 
@@ -59,6 +60,9 @@ logger = logging.getLogger(__name__)
 
 VISER_HOST = "127.0.0.1"
 """Where the viser server listens, whatever ``host`` is (reached through ``/viser``)."""
+TRIM_EVERY_S = 60.0
+"""Period of handing the C allocator's free pages back to the system [s] (its freed memory
+otherwise stays resident: services/transport/memory.py)."""
 ABORT_AFTER_S = 5.0
 """A WebSocket still open this long after its handler ended is aborted [s]."""
 
@@ -314,8 +318,11 @@ def _serve(
         page, viser_url = f"http://{shown}:{http_port}/", f"http://{VISER_HOST}:{viser_port}/"
         logger.info("dashboard on %s (viser on %s)", page, viser_url)
 
+        memory_trims = [0]  # times the allocator released memory (the frame loop counts them)
+
         def counters() -> dict[str, int]:
             return {
+                "memory_trims": memory_trims[0],
                 "received": feed.received,
                 "invalid": feed.invalid,
                 "backlog_dropped": feed.backlog_dropped,
@@ -342,12 +349,17 @@ def _serve(
                 on_ready(page, viser_url)
             period = 1.0 / settings.update_hz
             next_frame = time.monotonic()
+            next_trim = next_frame + TRIM_EVERY_S
             while not shutdown.wait(max(0.0, next_frame - time.monotonic())):
                 view.frame()
                 next_frame += period
                 now = time.monotonic()
                 if next_frame < now - period:  # fell behind: do not try to catch up
                     next_frame = now
+                if now >= next_trim:  # the allocator's freed pages back to the system
+                    next_trim = now + TRIM_EVERY_S
+                    if release_free_memory():
+                        memory_trims[0] += 1
             logger.info("dashboard stopping (%s)", shutdown.reason)
     finally:
         if uv_server is not None:

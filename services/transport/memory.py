@@ -7,6 +7,12 @@ or memory the allocator keeps after it was freed (fragmentation of its per-threa
 sums over all arenas): ``malloc_in_use_kb`` (bytes handed out: ``uordblks`` plus the
 ``mmap``-ed large blocks ``hblkhd``) and ``malloc_free_kb`` (``fordblks``: freed, still held).
 Elsewhere (musl, macOS) it gives nothing.
+
+:func:`release_free_memory` hands what the allocator keeps back to the system (glibc's
+``malloc_trim(0)``, which since glibc 2.8 releases the free pages inside every arena, not only
+the top of the main heap). The dashboard calls it every minute: in a 30-minute soak its
+``malloc_free_kb`` grew from 22 to 38 MB, with its RSS, while the memory in use and its Python
+objects stayed flat (docs/benchmarks.md, "Soak").
 """
 
 from __future__ import annotations
@@ -14,7 +20,7 @@ from __future__ import annotations
 import ctypes
 from collections.abc import Callable
 
-__all__ = ["allocator_kb"]
+__all__ = ["allocator_kb", "release_free_memory"]
 
 
 class _Mallinfo2(ctypes.Structure):
@@ -50,6 +56,19 @@ def _load() -> Callable[[], _Mallinfo2] | None:
 _MALLINFO2 = _load()
 
 
+def _load_trim() -> Callable[[int], int] | None:
+    try:
+        function = ctypes.CDLL(None).malloc_trim
+    except (AttributeError, OSError):
+        return None
+    function.restype = ctypes.c_int
+    function.argtypes = [ctypes.c_size_t]
+    return function
+
+
+_MALLOC_TRIM = _load_trim()
+
+
 def allocator_kb() -> dict[str, int]:
     """``{"malloc_in_use_kb": ..., "malloc_free_kb": ...}`` of this process [kB], or ``{}``
     where glibc's ``mallinfo2`` is missing. Cheap (microseconds; it walks the arenas)."""
@@ -60,3 +79,10 @@ def allocator_kb() -> dict[str, int]:
         "malloc_in_use_kb": (info.uordblks + info.hblkhd) // 1024,
         "malloc_free_kb": info.fordblks // 1024,
     }
+
+
+def release_free_memory() -> bool:
+    """Return the allocator's free pages to the system (glibc ``malloc_trim(0)``): True when
+    some memory was released, False when none was or the C library has no such call. It locks
+    each arena in turn while it walks it (a few milliseconds for a heap of tens of MB)."""
+    return bool(_MALLOC_TRIM(0)) if _MALLOC_TRIM is not None else False

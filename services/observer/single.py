@@ -28,16 +28,16 @@ the caller hands it to ``observe``, which flags it and says what is wrong.
 from __future__ import annotations
 
 import logging
-import operator
 import os
 import threading
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from services.contract.messages import ESTIMATE_FLAGS
 from services.observer.model import ObserverModel
+from services.observer.validation import fields_getter
 
 __all__ = ["OneEstimate", "kernel_state", "observe_one", "prepare", "prepare_in_background"]
 
@@ -49,7 +49,6 @@ answered by ``observe``, and the process spares the about 120 MB that numba and 
 
 _kernel: Callable[..., int] | None = None
 """:func:`services.observer.compiled.estimate` once :func:`prepare` has loaded it."""
-_pack: Callable[[ObserverModel], Any] | None = None
 _state = "not loaded"
 _lock = threading.Lock()  # held while the kernel loads or a model is prepared (seconds)
 _pending_lock = threading.Lock()  # held only to update _pending (the worker takes it)
@@ -82,21 +81,10 @@ class _Plan(NamedTuple):
     flags: dict[tuple[bool, bool], tuple[str, ...]]  # (extrapolated, off_envelope) -> flags
 
 
-def _getter(keys: Sequence[Any]) -> Callable[[Any], tuple[Any, ...]]:
-    """``items -> tuple(items[k] for k in keys)``, as one C call (an itemgetter of one key gives
-    the item alone, so it is wrapped; none gives the empty tuple)."""
-    if not keys:
-        return lambda items: ()
-    if len(keys) == 1:
-        one = operator.itemgetter(keys[0])
-        return lambda items: (one(items),)
-    return operator.itemgetter(*keys)
-
-
 def _make_plan(model: ObserverModel) -> _Plan:
-    """The model's :class:`_Plan` (with its packed tables: the kernel's module must be loaded)."""
-    if _pack is None:
-        raise RuntimeError("the compiled kernel is not loaded")
+    """The model's :class:`_Plan`, with its packed tables (imports the kernel's module)."""
+    from services.observer.compiled import pack
+
     flags: dict[tuple[bool, bool], tuple[str, ...]] = {}
     for extrapolated in (False, True):
         for off_envelope in (False, True):
@@ -104,8 +92,8 @@ def _make_plan(model: ObserverModel) -> _Plan:
             flags[extrapolated, off_envelope] = tuple(
                 name for name, flag in zip(ESTIMATE_FLAGS, on, strict=True) if flag
             )
-    packed = _pack(model)
-    return _Plan(_getter(model.required_inputs), packed, packed.names, flags)
+    packed = pack(model)
+    return _Plan(fields_getter(model.required_inputs), packed, packed.names, flags)
 
 
 def kernel_state() -> str:
@@ -114,16 +102,21 @@ def kernel_state() -> str:
     return _state
 
 
+def _given_up() -> bool:
+    """The kernel will not load in this process (``off`` or ``unavailable``): nothing to prepare."""
+    return _state == "off" or _state.startswith("unavailable")
+
+
 def prepare(models: Iterable[ObserverModel]) -> bool:
     """Make :func:`observe_one` answer for ``models``: load the compiled kernel (import numba,
     load or compile its machine code) and each model's tables, and call the kernel once per
     model (numba specialises on the number of regressors, so no live sample pays a compile or
     a cache load). True when it answers from now on. Never raises: a kernel that cannot load is
     logged once and leaves every sample to ``observe``. Thread-safe."""
-    global _kernel, _pack, _state
+    global _kernel, _state
     models = list(models)
     with _lock:
-        if _state.startswith("unavailable") or _state == "off":
+        if _given_up():
             return False
         if os.environ.get(BACKEND_ENV, "numba") == "numpy":
             _state = "off"
@@ -134,7 +127,6 @@ def prepare(models: Iterable[ObserverModel]) -> bool:
                 _state = "loading"
                 from services.observer import compiled
 
-                _pack = compiled.pack
                 kernel = compiled.estimate
             else:
                 kernel = _kernel
@@ -158,7 +150,7 @@ def prepare_in_background(models: Iterable[ObserverModel]) -> None:
     preparation under way (the service's worker calls it)."""
     with _pending_lock:
         todo = [model for model in models if id(model) not in _pending]
-        if not todo or _state.startswith("unavailable") or _state == "off":
+        if not todo or _given_up():
             return
         _pending.update(id(model) for model in todo)
     threading.Thread(target=prepare, args=(todo,), name="observer-kernel", daemon=True).start()

@@ -48,7 +48,7 @@ from __future__ import annotations
 import json
 import math
 import operator
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -151,10 +151,10 @@ class Limits:
         and the highs (one C call each instead of a Python loop over some 25 fields)."""
         names = tuple(self.ranges)
         return (
-            _getter(names),
+            fields_getter(names),
             tuple(low for low, _ in self.ranges.values()),
             tuple(high for _, high in self.ranges.values()),
-            _getter(self.required),
+            fields_getter(self.required),
         )
 
     def describe(self) -> dict[str, Any]:
@@ -321,11 +321,15 @@ def too_large(size: int, limits: Limits) -> Rejection:
     )
 
 
-def _getter(names: tuple[str, ...]) -> Any:
-    """``mapping -> tuple of its values at names`` (one C call)."""
+def fields_getter(names: Sequence[str]) -> Callable[[Mapping[str, Any]], tuple[Any, ...]]:
+    """``mapping -> tuple(mapping[name] for name in names)``, as one C call (an itemgetter of
+    one key gives the item alone, so it is wrapped; none gives the empty tuple)."""
     if len(names) > 1:
         return operator.itemgetter(*names)
-    return (lambda fields: (fields[names[0]],)) if names else (lambda fields: ())
+    if names:
+        one = operator.itemgetter(names[0])
+        return lambda fields: (one(fields),)
+    return lambda fields: ()
 
 
 def _passes(measurement: Measurement, limits: Limits) -> bool:
@@ -414,8 +418,6 @@ def validate_measurement(
         if key_vehicle is not None and measurement.vehicle != key_vehicle:
             detail = f"payload vehicle {measurement.vehicle!r} differs from the key's vehicle {key_vehicle!r}"
             return Rejection("wrong_vehicle", detail, "vehicle", measurement.seq)
-        if _passes(measurement, limits):
-            return measurement
-        return _check_ranges(measurement, limits) or _check_required(measurement, limits) or measurement
+        return check_limits(measurement, limits) or measurement
     except Exception as exc:  # a bug here must not take the service down
         return Rejection("internal_error", _clip(f"validation failed: {type(exc).__name__}: {exc}"))

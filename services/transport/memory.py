@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ctypes
 from collections.abc import Callable
+from typing import Any
 
 __all__ = ["allocator_kb", "release_free_memory"]
 
@@ -43,30 +44,18 @@ class _Mallinfo2(ctypes.Structure):
     ]
 
 
-def _load() -> Callable[[], _Mallinfo2] | None:
+def _libc(name: str, restype: Any, argtypes: list[Any]) -> Callable[..., Any] | None:
+    """The C library's function ``name`` typed for ctypes, or None where it has none."""
     try:
-        function = ctypes.CDLL(None).mallinfo2
+        function = getattr(ctypes.CDLL(None), name)
     except (AttributeError, OSError):
         return None
-    function.restype = _Mallinfo2
-    function.argtypes = []
+    function.restype, function.argtypes = restype, argtypes
     return function
 
 
-_MALLINFO2 = _load()
-
-
-def _load_trim() -> Callable[[int], int] | None:
-    try:
-        function = ctypes.CDLL(None).malloc_trim
-    except (AttributeError, OSError):
-        return None
-    function.restype = ctypes.c_int
-    function.argtypes = [ctypes.c_size_t]
-    return function
-
-
-_MALLOC_TRIM = _load_trim()
+_MALLINFO2 = _libc("mallinfo2", _Mallinfo2, [])
+_MALLOC_TRIM = _libc("malloc_trim", ctypes.c_int, [ctypes.c_size_t])
 
 
 def allocator_kb() -> dict[str, int]:

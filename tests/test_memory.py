@@ -20,12 +20,12 @@ def test_freed_memory_is_counted_as_free_and_released_to_the_system() -> None:
     every 100th freed: the allocator keeps the freed pages (malloc_free_kb rises, and so stays
     the resident memory) until release_free_memory hands them back (the resident memory
     falls; the allocator still counts the chunks free, only their pages are returned)."""
-    before = allocator_kb()
     buffers = [bytes(4000) for _ in range(20_000)]
+    allocated = allocator_kb()  # measured after the allocation: free chunks it reused do not count
     held = buffers[::100]
     del buffers
     kept, rss_kept = allocator_kb(), _rss_kb()
-    assert kept["malloc_free_kb"] - before["malloc_free_kb"] > 30_000  # most of the 80 MB
+    assert kept["malloc_free_kb"] - allocated["malloc_free_kb"] > 30_000  # most of the 80 MB
     assert release_free_memory()
     assert _rss_kb() < rss_kept - 30_000
     assert len(held) == 200
